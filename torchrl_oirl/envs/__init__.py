@@ -1,0 +1,9 @@
+"""Environments: MuJoCo Ant family, locomotion benchmarks, MiniGrid transfer mazes.
+
+Every env is built with :func:`make_env` and supports ``reset(td, set_state=True)``.
+"""
+from torchrl_oirl.envs.registry import make_env, register_env, registered_envs
+
+# Env families register their names on import (one line per family module).
+
+__all__ = ["make_env", "register_env", "registered_envs"]

@@ -1,1 +1,31 @@
+"""TensorDict-native modules for a policy over options and the per-option AIRL discriminator."""
+from torchrl_oirl.modules.encoders import MiniGridConvEncoder, MLPEncoder
+from torchrl_oirl.modules.factory import ConvMLPEncoder, make_option_actor_critic, observation_keys_for
+from torchrl_oirl.modules.intra_option import CategoricalIntraOptionPolicy, GaussianIntraOptionPolicy, gather_option
+from torchrl_oirl.modules.keys import OptionKeys
+from torchrl_oirl.modules.option_actor import OptionActor
+from torchrl_oirl.modules.option_heads import (
+    EpsilonGreedyOptionSelector,
+    OptionCritic,
+    OptionHeadNetwork,
+    OptionSelector,
+    TerminationHead,
+)
 
+__all__ = [
+    "MLPEncoder",
+    "MiniGridConvEncoder",
+    "ConvMLPEncoder",
+    "OptionKeys",
+    "OptionSelector",
+    "EpsilonGreedyOptionSelector",
+    "TerminationHead",
+    "OptionCritic",
+    "OptionHeadNetwork",
+    "GaussianIntraOptionPolicy",
+    "CategoricalIntraOptionPolicy",
+    "OptionActor",
+    "gather_option",
+    "make_option_actor_critic",
+    "observation_keys_for",
+]

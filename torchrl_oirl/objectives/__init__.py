@@ -1,1 +1,5 @@
+"""Losses: PPOC for the policy over options, the recursive per-option AIRL discriminator, oIRL."""
+from torchrl_oirl.objectives.ppoc import PPOCLoss
+from torchrl_oirl.objectives.value import OptionAwareGAE
 
+__all__ = ["PPOCLoss", "OptionAwareGAE"]

@@ -1,1 +1,17 @@
+"""The replay-free on-policy trainer, its checkpoints, loggers and evaluation."""
+from torchrl_oirl.trainers.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from torchrl_oirl.trainers.evaluation import evaluate_policy
+from torchrl_oirl.trainers.logging import make_logger
+from torchrl_oirl.trainers.on_policy import BatchHook, OnPolicyConfig, OnPolicyTrainer, seed_everything
 
+__all__ = [
+    "OnPolicyTrainer",
+    "OnPolicyConfig",
+    "BatchHook",
+    "seed_everything",
+    "evaluate_policy",
+    "make_logger",
+    "save_checkpoint",
+    "load_checkpoint",
+    "CheckpointError",
+]

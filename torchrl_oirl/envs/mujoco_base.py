@@ -1,0 +1,434 @@
+"""A vectorised, exactly restorable TorchRL env over one MuJoCo model.
+
+:class:`MujocoBatchEnv` simulates ``num_envs`` copies of one compiled
+``mujoco.MjModel`` in a single process (one ``MjData`` each). It is the base of
+every MuJoCo task in this library (Ant and its morphologies, HalfCheetah,
+Walker2d, Ant-Maze, Ant-Push).
+
+State contract (other components rely on these exact names):
+
+* ``"sim_state"``: float64 ``[num_envs, D]``, the MuJoCo integration state
+  ``mj_getState(model, data, mjSTATE_INTEGRATION)`` (time, qpos, qvel, act,
+  actuator history, solver warm start, ctrl, applied forces, mocap, userdata,
+  plugin state), read after every step and reset: at the root after
+  ``reset()``, under ``"next"`` after ``step()``.
+* ``"step_count"``: int64 ``[num_envs, 1]``, steps since the episode began;
+  episodes truncate when it reaches ``max_episode_steps``.
+* ``env.state_keys == ("sim_state", "step_count")``; both keys are in the
+  observation spec *and* the state spec, so ``TransformedEnv`` carries them.
+* ``env.reset(td, set_state=True)`` with both keys in ``td`` puts every env (or
+  the ones selected by ``td["_reset"]``) back into that state
+  (``mj_setState`` + ``mj_forward``) and restores its step counter. The next
+  ``step`` with the same action then reproduces the original transition
+  bit for bit (observation, reward, done flags, sim_state).
+
+Why this is exact: the integration state holds everything ``mj_step`` reads
+that is not recomputed from scratch, solver warm start included (restoring
+only qpos/qvel is *not* exact: the solver warm start differs). Observations
+and rewards are computed only from the state and from quantities that
+``mj_forward`` recomputes from it, never from values cached by an earlier step.
+
+Example:
+    >>> from torchrl_oirl.envs import make_env
+    >>> env = make_env("Ant", num_envs=2, seed=0)
+    >>> td = env.reset()
+    >>> snapshot = td.select(*env.state_keys).clone()
+    >>> action = env.action_spec.rand()
+    >>> first = env.step(td.clone().set("action", action))["next"]
+    >>> _ = env.reset(snapshot, set_state=True)
+    >>> again = env.step(snapshot.clone().set("action", action))["next"]
+    >>> bool((first["observation"] == again["observation"]).all())
+    True
+"""
+from __future__ import annotations
+
+import abc
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+__all__ = ["MujocoBatchEnv", "RenderingUnavailableError", "STATE_SIGNATURE"]
+
+#: The MuJoCo state signature behind ``"sim_state"``.
+STATE_SIGNATURE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+class RenderingUnavailableError(RuntimeError):
+    """No OpenGL context (EGL, OSMesa or GLFW) could be created for rendering."""
+
+
+def _state_offset(model: mujoco.MjModel, component: mujoco.mjtState) -> int:
+    # mj_getState writes the components in increasing bit order, so a
+    # component starts after all lower-bit components of the signature.
+    lower = int(STATE_SIGNATURE) & (int(component) - 1)
+    return mujoco.mj_stateSize(model, lower)
+
+
+class MujocoBatchEnv(EnvBase):
+    """Base class: ``num_envs`` copies of one MuJoCo model, stepped in one process.
+
+    Subclasses describe the task with a few vectorised NumPy hooks:
+    :meth:`_observation_dim`, :meth:`_make_observation`,
+    :meth:`_compute_reward`, :meth:`_compute_terminated` and optionally
+    :meth:`_sample_initial_qpos_qvel`, :meth:`_read_derived`,
+    :meth:`_setup_model`. ``qpos``/``qvel`` given to the hooks are float64
+    views ``[num_envs, nq]``/``[num_envs, nv]`` into the current sim state.
+
+    Args:
+        model: the compiled model, shared by all envs (never modified).
+        num_envs: batch size; the env's ``batch_size`` is ``[num_envs]``.
+        frame_skip: ``mj_step`` substeps per env step.
+        max_episode_steps: truncation horizon (``step_count`` reaching it sets
+            ``truncated``).
+        seed: seed of the NumPy generator that draws reset noise.
+        device: torch device of the returned tensors (simulation is on CPU).
+        render_height, render_width: default size of :meth:`render` images.
+        camera: default camera name or id for :meth:`render` (``-1`` is the
+            free camera; a missing name falls back to it).
+
+    Keys: ``"observation"`` float32 ``[num_envs, obs_dim]``, ``"action"``
+    float32 bounded by the actuators' ``ctrlrange``, ``"reward"`` float32,
+    ``"done"``/``"terminated"``/``"truncated"`` bool ``[num_envs, 1]``,
+    ``"step_count"`` int64 ``[num_envs, 1]``, ``"sim_state"`` float64
+    ``[num_envs, D]``. The action is written to ``ctrl`` unchanged; MuJoCo
+    clamps it to ``ctrlrange`` while the task's control cost sees it as given.
+
+    Example:
+        >>> import mujoco
+        >>> from torchrl_oirl.envs.locomotion import AntEnv
+        >>> env = AntEnv(num_envs=4, seed=0)
+        >>> env.rollout(3).batch_size
+        torch.Size([4, 3])
+    """
+
+    #: Names of the entries that fully describe the state of each env.
+    state_keys = ("sim_state", "step_count")
+    _supports_set_state = True
+    metadata = {"render_modes": ["rgb_array"]}
+
+    #: Run ``mj_forward`` after every step so derived quantities (``xpos``,
+    #: contacts, ...) match the new state. Needed when observations read them.
+    needs_forward: bool = False
+    #: Also run ``mj_rnePostConstraint`` (fills ``cfrc_ext``, which plain
+    #: ``mj_step``/``mj_forward`` leave at zero).
+    needs_contact_forces: bool = False
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        *,
+        num_envs: int = 1,
+        frame_skip: int = 1,
+        max_episode_steps: int = 1000,
+        seed: int | None = None,
+        device: str | torch.device | None = "cpu",
+        render_height: int = 240,
+        render_width: int = 320,
+        camera: str | int = "track",
+    ) -> None:
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}.")
+        if not isinstance(frame_skip, int) or frame_skip < 1:
+            raise ValueError(f"frame_skip must be a positive integer, got {frame_skip!r}.")
+        if not isinstance(max_episode_steps, int) or max_episode_steps < 1:
+            raise ValueError(
+                f"max_episode_steps must be a positive integer, got {max_episode_steps!r}."
+            )
+        super().__init__(device=device if device is not None else "cpu",
+                         batch_size=torch.Size([num_envs]))
+        self.num_envs = num_envs
+        self.model = model
+        self.frame_skip = frame_skip
+        self.max_episode_steps = max_episode_steps
+        self.render_height = int(render_height)
+        self.render_width = int(render_width)
+        self.camera = camera
+        self._datas = [mujoco.MjData(model) for _ in range(num_envs)]
+        self._state_dim = mujoco.mj_stateSize(model, STATE_SIGNATURE)
+        qpos_at = _state_offset(model, mujoco.mjtState.mjSTATE_QPOS)
+        qvel_at = _state_offset(model, mujoco.mjtState.mjSTATE_QVEL)
+        # Current state of every env; qpos/qvel are views into it.
+        self._state = np.zeros((num_envs, self._state_dim), dtype=np.float64)
+        self._qpos = self._state[:, qpos_at : qpos_at + model.nq]
+        self._qvel = self._state[:, qvel_at : qvel_at + model.nv]
+        self._step_count = np.zeros(num_envs, dtype=np.int64)
+        self._rng = np.random.default_rng(seed)
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._setup_model()
+        self._make_specs()
+        # A valid initial state before the first reset (e.g. for render()).
+        for i in range(num_envs):
+            self._sync(i)
+        self._obs = self._make_observation(self._qpos, self._qvel)
+
+    # ------------------------------------------------------------------
+    # Task hooks
+    # ------------------------------------------------------------------
+    def _setup_model(self) -> None:
+        """Precompute model indices the task needs (called once, before specs)."""
+
+    @abc.abstractmethod
+    def _observation_dim(self) -> int:
+        """Size of ``"observation"``."""
+
+    @abc.abstractmethod
+    def _make_observation(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """``[num_envs, obs_dim]`` observation of the current state."""
+
+    @abc.abstractmethod
+    def _compute_reward(
+        self, prev_qpos: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, action: np.ndarray
+    ) -> np.ndarray:
+        """``[num_envs]`` reward of the transition ``prev_qpos -> qpos`` under ``action``."""
+
+    @abc.abstractmethod
+    def _compute_terminated(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """``[num_envs]`` bool, True where the new state ends the episode."""
+
+    def _sample_initial_qpos_qvel(
+        self, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Initial ``(qpos, qvel)`` of one env; default: the model's ``qpos0``, zero velocity."""
+        return self.model.qpos0.copy(), np.zeros(self.model.nv)
+
+    def _read_derived(self, i: int, data: mujoco.MjData) -> None:
+        """Copy derived quantities of env ``i`` (e.g. contact forces) into buffers."""
+
+    # ------------------------------------------------------------------
+    # Specs
+    # ------------------------------------------------------------------
+    @property
+    def obs_dim(self) -> int:
+        return self._observation_dim()
+
+    @property
+    def state_dim(self) -> int:
+        """Size ``D`` of ``"sim_state"``."""
+        return self._state_dim
+
+    @property
+    def dt(self) -> float:
+        """Simulated seconds per env step."""
+        return self.model.opt.timestep * self.frame_skip
+
+    @property
+    def datas(self) -> Sequence[mujoco.MjData]:
+        """The per-env ``MjData`` (read them; write state only through reset)."""
+        return tuple(self._datas)
+
+    def _state_specs(self) -> dict:
+        n = self.num_envs
+        return {
+            "sim_state": Unbounded(
+                shape=(n, self._state_dim), dtype=torch.float64, device=self.device
+            ),
+            "step_count": Bounded(
+                low=0, high=self.max_episode_steps, shape=(n, 1),
+                dtype=torch.int64, device=self.device,
+            ),
+        }
+
+    def _make_specs(self) -> None:
+        n = self.num_envs
+        self.observation_spec = Composite(
+            observation=Unbounded(
+                shape=(n, self._observation_dim()), dtype=torch.float32, device=self.device
+            ),
+            **self._state_specs(),
+            shape=(n,),
+            device=self.device,
+        )
+        self.state_spec = Composite(**self._state_specs(), shape=(n,), device=self.device)
+        lo, hi = self.model.actuator_ctrlrange.T.astype(np.float32)
+        limited = self.model.actuator_ctrllimited.astype(bool)
+        if not limited.all():
+            raise ValueError(
+                "Every actuator needs a ctrlrange to bound the action spec; "
+                f"unlimited actuators: {np.flatnonzero(~limited).tolist()}."
+            )
+        self.action_spec = Bounded(
+            low=torch.as_tensor(lo).expand(n, -1).clone(),
+            high=torch.as_tensor(hi).expand(n, -1).clone(),
+            shape=(n, self.model.nu),
+            dtype=torch.float32,
+            device=self.device,
+        )
+        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
+        self.full_done_spec = Composite(
+            done=Binary(n=1, shape=(n, 1), dtype=torch.bool, device=self.device),
+            terminated=Binary(n=1, shape=(n, 1), dtype=torch.bool, device=self.device),
+            truncated=Binary(n=1, shape=(n, 1), dtype=torch.bool, device=self.device),
+            shape=(n,),
+            device=self.device,
+        )
+
+    # ------------------------------------------------------------------
+    # Simulation
+    # ------------------------------------------------------------------
+    def _sync(self, i: int) -> None:
+        """Recompute derived quantities of env ``i`` and read back its state."""
+        data = self._datas[i]
+        mujoco.mj_forward(self.model, data)
+        if self.needs_contact_forces:
+            mujoco.mj_rnePostConstraint(self.model, data)
+        mujoco.mj_getState(self.model, data, self._state[i], STATE_SIGNATURE)
+        self._read_derived(i, data)
+
+    def _tensor(self, array: np.ndarray) -> torch.Tensor:
+        out = torch.from_numpy(array)
+        return out if self.device.type == "cpu" else out.to(self.device)
+
+    def _output(self, reward=None, terminated=None, truncated=None) -> TensorDict:
+        n = self.num_envs
+        if terminated is None:
+            terminated = np.zeros(n, dtype=bool)
+            truncated = np.zeros(n, dtype=bool)
+        out = {
+            "observation": self._tensor(self._obs.astype(np.float32)),
+            "sim_state": self._tensor(self._state.copy()),
+            "step_count": self._tensor(self._step_count.reshape(n, 1).copy()),
+            "terminated": self._tensor(terminated.reshape(n, 1)),
+            "truncated": self._tensor(truncated.reshape(n, 1)),
+            "done": self._tensor((terminated | truncated).reshape(n, 1)),
+        }
+        if reward is not None:
+            out["reward"] = self._tensor(reward.astype(np.float32).reshape(n, 1))
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action").detach()
+        if action.shape != (self.num_envs, self.model.nu):
+            raise ValueError(
+                f"action must have shape {(self.num_envs, self.model.nu)}, "
+                f"got {tuple(action.shape)}."
+            )
+        action = action.to("cpu", torch.float64).numpy()
+        prev_qpos = self._qpos.copy()
+        model, state, nstep = self.model, self._state, self.frame_skip
+        forward, rne = self.needs_forward, self.needs_contact_forces
+        read_derived = self._read_derived
+        for i, data in enumerate(self._datas):
+            data.ctrl[:] = action[i]
+            mujoco.mj_step(model, data, nstep)
+            if forward:
+                # mj_step leaves derived quantities of an intermediate stage;
+                # recompute them from the new state (does not alter the state).
+                mujoco.mj_forward(model, data)
+                if rne:
+                    mujoco.mj_rnePostConstraint(model, data)
+                read_derived(i, data)
+            mujoco.mj_getState(model, data, state[i], STATE_SIGNATURE)
+        self._step_count += 1
+        reward = self._compute_reward(prev_qpos, self._qpos, self._qvel, action)
+        terminated = np.asarray(self._compute_terminated(self._qpos, self._qvel), dtype=bool)
+        truncated = self._step_count >= self.max_episode_steps
+        self._obs = self._make_observation(self._qpos, self._qvel)
+        return self._output(reward, terminated, truncated)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        set_state = bool(kwargs.get("set_state", False))
+        mask = np.ones(self.num_envs, dtype=bool)
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(self.num_envs).cpu().numpy().astype(bool)
+        if set_state:
+            self._restore(tensordict, mask)
+        else:
+            for i in np.flatnonzero(mask):
+                data = self._datas[i]
+                mujoco.mj_resetData(self.model, data)
+                qpos, qvel = self._sample_initial_qpos_qvel(self._rng)
+                data.qpos[:] = qpos
+                data.qvel[:] = qvel
+                self._sync(i)
+            self._step_count[mask] = 0
+        self._obs = self._make_observation(self._qpos, self._qvel)
+        return self._output()
+
+    def _restore(self, tensordict: TensorDictBase | None, mask: np.ndarray) -> None:
+        if tensordict is None:
+            raise ValueError(
+                "reset(set_state=True) needs a tensordict holding 'sim_state' and 'step_count'."
+            )
+        missing = [k for k in self.state_keys if k not in tensordict.keys()]
+        if missing:
+            raise KeyError(
+                f"reset(set_state=True) needs {self.state_keys} in the tensordict; "
+                f"missing: {missing}."
+            )
+        sim_state = tensordict.get("sim_state")
+        step_count = tensordict.get("step_count")
+        if sim_state.dtype != torch.float64:
+            raise TypeError(
+                f"'sim_state' must be float64 to restore exactly, got {sim_state.dtype}."
+            )
+        if sim_state.shape != (self.num_envs, self._state_dim):
+            raise ValueError(
+                f"'sim_state' must have shape {(self.num_envs, self._state_dim)}, "
+                f"got {tuple(sim_state.shape)}."
+            )
+        sim_state = sim_state.detach().cpu().numpy()
+        step_count = step_count.detach().reshape(self.num_envs).cpu().numpy().astype(np.int64)
+        if (step_count[mask] < 0).any():
+            raise ValueError(f"'step_count' must be >= 0, got {step_count[mask].tolist()}.")
+        for i in np.flatnonzero(mask):
+            mujoco.mj_setState(self.model, self._datas[i], sim_state[i], STATE_SIGNATURE)
+            self._sync(i)
+        self._step_count[mask] = step_count[mask]
+
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+
+    # ------------------------------------------------------------------
+    # Rendering
+    # ------------------------------------------------------------------
+    def _camera_id(self, camera: str | int | None) -> int:
+        camera = self.camera if camera is None else camera
+        if isinstance(camera, str):
+            return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        return int(camera)
+
+    def render(
+        self,
+        camera: str | int | None = None,
+        height: int | None = None,
+        width: int | None = None,
+    ) -> torch.Tensor:
+        """RGB images of every env, uint8 ``[num_envs, H, W, 3]``.
+
+        Raises:
+            RenderingUnavailableError: no OpenGL context can be created (set
+                ``MUJOCO_GL=egl`` or ``osmesa`` before ``mujoco`` is imported on
+                a headless machine).
+        """
+        size = (int(height or self.render_height), int(width or self.render_width))
+        renderer = self._renderers.get(size)
+        if renderer is None:
+            try:
+                renderer = mujoco.Renderer(self.model, height=size[0], width=size[1])
+            except Exception as err:  # GL backends fail with many exception types
+                raise RenderingUnavailableError(
+                    f"Cannot create a MuJoCo OpenGL context ({type(err).__name__}: {err}). "
+                    "On a headless machine set MUJOCO_GL=egl (or osmesa) before mujoco "
+                    "is imported."
+                ) from err
+            self._renderers[size] = renderer
+        cam = self._camera_id(camera)
+        frames = np.empty((self.num_envs, *size, 3), dtype=np.uint8)
+        for i, data in enumerate(self._datas):
+            # Derived positions may lag the state (mj_step); refresh them.
+            mujoco.mj_forward(self.model, data)
+            renderer.update_scene(data, camera=cam)
+            frames[i] = renderer.render()
+        return self._tensor(frames)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
+        super().close(raise_if_closed=raise_if_closed)

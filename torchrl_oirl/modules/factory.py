@@ -1,0 +1,104 @@
+"""Build a policy over options and its option critic from an env's specs."""
+from __future__ import annotations
+
+from typing import Sequence
+
+from torch import nn
+from torchrl.data import Categorical, OneHot
+from torchrl.envs import EnvBase
+
+from torchrl_oirl.modules.encoders import MiniGridConvEncoder, MLPEncoder
+from torchrl_oirl.modules.intra_option import CategoricalIntraOptionPolicy, GaussianIntraOptionPolicy
+from torchrl_oirl.modules.keys import OptionKeys
+from torchrl_oirl.modules.option_actor import OptionActor
+from torchrl_oirl.modules.option_heads import OptionCritic, OptionSelector, TerminationHead, check_num_options
+
+__all__ = ["make_option_actor_critic", "ConvMLPEncoder", "observation_keys_for"]
+
+
+class ConvMLPEncoder(nn.Module):
+    """MiniGrid CNN followed by one tanh layer (the paper's conv → FC trunk)."""
+
+    def __init__(self, image_shape=(7, 7, 3), hidden: int = 64):
+        super().__init__()
+        self.conv = MiniGridConvEncoder(image_shape)
+        self.fc = nn.Sequential(nn.Linear(self.conv.out_features, hidden), nn.Tanh())
+        self.out_features = hidden
+
+    def forward(self, image, direction):
+        return self.fc(self.conv(image, direction))
+
+
+def observation_keys_for(env: EnvBase) -> tuple[str, ...]:
+    """``("image", "direction")`` for MiniGrid-style envs, else ``("observation",)``."""
+    spec = env.observation_spec
+    if "image" in spec.keys() and "direction" in spec.keys():
+        return ("image", "direction")
+    if "observation" in spec.keys():
+        return ("observation",)
+    raise KeyError(
+        f"Cannot infer the observation key(s) of this env (observation spec keys: {list(spec.keys())}); "
+        "pass keys=OptionKeys(observation=...) explicitly."
+    )
+
+
+def make_option_actor_critic(
+    env: EnvBase,
+    num_options: int,
+    *,
+    num_cells: Sequence[int] = (64, 64),
+    share_trunk: bool = False,
+    distribution: str = "tanh_normal",
+    keys: OptionKeys | None = None,
+) -> tuple[OptionActor, OptionCritic]:
+    """An :class:`OptionActor` and :class:`OptionCritic` sized from ``env``'s specs.
+
+    Trunks: with ``share_trunk=False`` (default) the intra-option policies, the
+    option machinery (π_Ω and β) and the critic each get their own ``num_cells`` tanh
+    MLP (or MiniGrid CNN); with ``share_trunk=True`` all heads share one.
+
+    Example:
+        >>> from torchrl.envs import GymEnv  # doctest: +SKIP
+        >>> actor, critic = make_option_actor_critic(GymEnv("Pendulum-v1"), 4)  # doctest: +SKIP
+    """
+    check_num_options(num_options)
+    if keys is None:
+        keys = OptionKeys(observation=observation_keys_for(env))
+    obs_keys = list(keys.observation_keys)
+    spec = env.observation_spec
+
+    def encoder() -> nn.Module:
+        if obs_keys == ["image", "direction"]:
+            return ConvMLPEncoder(tuple(spec["image"].shape[-3:]), hidden=num_cells[-1])
+        if len(obs_keys) != 1:
+            raise ValueError(f"Vector encoders read one observation key, got {obs_keys}.")
+        obs_spec = spec[obs_keys[0]]
+        return MLPEncoder(obs_spec.shape[-1], num_cells)
+
+    shared = encoder() if share_trunk else None
+    actor_trunk = shared or encoder()
+    option_trunk = shared or encoder()
+    critic_trunk = shared or encoder()
+
+    action_spec = env.full_action_spec[keys.action] if keys.action in env.full_action_spec.keys(True) else env.action_spec
+    if isinstance(action_spec, OneHot):
+        raise ValueError("One-hot action specs are not supported; use a Categorical (index) action spec.")
+    if isinstance(action_spec, Categorical):
+        intra = CategoricalIntraOptionPolicy(actor_trunk, num_options, action_spec.space.n, in_keys=obs_keys)
+    else:
+        low, high = action_spec.space.low, action_spec.space.high
+        act_dim = action_spec.shape[-1]
+        intra = GaussianIntraOptionPolicy(
+            actor_trunk,
+            num_options,
+            act_dim,
+            low=low.reshape(-1, act_dim)[0],
+            high=high.reshape(-1, act_dim)[0],
+            distribution=distribution,
+            in_keys=obs_keys,
+        )
+    selector = OptionSelector(option_trunk, num_options, in_keys=obs_keys)
+    termination = TerminationHead(option_trunk, num_options, in_keys=obs_keys) if num_options > 1 else None
+    actor = OptionActor(selector, termination, intra, keys=keys)
+    critic = OptionCritic(critic_trunk, num_options, in_keys=obs_keys)
+    return actor, critic

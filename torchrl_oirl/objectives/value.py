@@ -1,0 +1,100 @@
+"""Option-aware GAE: advantages of the executed option, bootstrapped with the option's utility.
+
+The value of (s_t, ω_t) is Q(s_t, ω_t). At s_{t+1} the option may terminate, so the
+bootstrap is the *utility* of continuing ω_t (option-critic's U):
+
+    U(s_{t+1}, ω_t) = (1 − β_{ω_t}(s_{t+1})) Q(s_{t+1}, ω_t) + β_{ω_t}(s_{t+1}) V_Ω(s_{t+1}),
+    V_Ω(s) = Σ_ω π_Ω(ω|s) Q(s, ω).
+
+The recursion itself is TorchRL's ``generalized_advantage_estimate``. With K = 1,
+U = Q = V and this is plain GAE.
+"""
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.objectives.value.functional import generalized_advantage_estimate
+
+from torchrl_oirl.modules.intra_option import gather_option
+from torchrl_oirl.modules.option_actor import OptionActor
+from torchrl_oirl.modules.option_heads import OptionCritic
+
+__all__ = ["OptionAwareGAE"]
+
+
+class OptionAwareGAE:
+    """Writes ``advantage``, ``value_target`` and ``state_value`` into a ``[..., T]`` batch.
+
+    Example:
+        >>> gae = OptionAwareGAE(actor, critic, gamma=0.99, lmbda=0.95)  # doctest: +SKIP
+        >>> gae(batch)  # batch from a Collector, shape [T] or [N, T]  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        actor: OptionActor,
+        critic: OptionCritic,
+        gamma: float = 0.99,
+        lmbda: float = 0.95,
+        *,
+        option_key: NestedKey = "option",
+        reward_key: NestedKey = ("next", "reward"),
+        done_key: NestedKey = ("next", "done"),
+        terminated_key: NestedKey = ("next", "terminated"),
+        advantage_key: NestedKey = "advantage",
+        value_target_key: NestedKey = "value_target",
+        value_key: NestedKey = "state_value",
+    ):
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma}.")
+        if not 0.0 <= lmbda <= 1.0:
+            raise ValueError(f"lmbda must be in [0, 1], got {lmbda}.")
+        self.actor = actor
+        self.critic = critic
+        self.gamma = gamma
+        self.lmbda = lmbda
+        self.option_key = option_key
+        self.reward_key = reward_key
+        self.done_key = done_key
+        self.terminated_key = terminated_key
+        self.advantage_key = advantage_key
+        self.value_target_key = value_target_key
+        self.value_key = value_key
+
+    @torch.no_grad()
+    def values(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(Q(s_t, ω_t), U(s_{t+1}, ω_t))``, both shaped like the batch."""
+        obs = self.actor.observations(tensordict)
+        next_obs = self.actor.observations(tensordict, next_=True)
+        option = tensordict.get(self.option_key)
+        q = gather_option(self.critic.values(*obs), option, -1)
+        q_next_all = self.critic.values(*next_obs)
+        if self.actor.num_options == 1:
+            return q, q_next_all.squeeze(-1)
+        v_next = OptionCritic.state_value(q_next_all, self.actor.option_logits(*next_obs))
+        beta_next = gather_option(self.actor.termination_probs(*next_obs), option, -1)
+        u_next = (1.0 - beta_next) * gather_option(q_next_all, option, -1) + beta_next * v_next
+        return q, u_next
+
+    @torch.no_grad()
+    def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if tensordict.ndim < 1:
+            raise ValueError("OptionAwareGAE needs a batch with a time dimension (shape [..., T]).")
+        q, u_next = self.values(tensordict)
+        reward = tensordict.get(self.reward_key)
+        value = q.unsqueeze(-1).to(reward.dtype)
+        advantage, target = generalized_advantage_estimate(
+            self.gamma,
+            self.lmbda,
+            value,
+            u_next.unsqueeze(-1).to(reward.dtype),
+            reward,
+            tensordict.get(self.done_key),
+            tensordict.get(self.terminated_key),
+            time_dim=tensordict.ndim - 1,
+        )
+        tensordict.set(self.advantage_key, advantage)
+        tensordict.set(self.value_target_key, target)
+        tensordict.set(self.value_key, value)
+        return tensordict

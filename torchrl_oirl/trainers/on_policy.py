@@ -1,0 +1,368 @@
+"""A replay-free on-policy trainer for PPOC and oIRL.
+
+One iteration::
+
+    collect frames_per_batch  →  batch hooks (e.g. discriminator step + reward relabel)
+    →  option-aware GAE  →  `epochs` passes of shuffled minibatches  →  log  →  checkpoint
+
+The loop is written out in :meth:`OnPolicyTrainer.train` so it reads top to bottom; the
+oIRL recipe plugs its discriminator in as a batch hook.
+"""
+from __future__ import annotations
+
+import math
+import random
+import time
+from dataclasses import asdict, dataclass
+from itertools import chain
+from pathlib import Path
+from typing import Any, Callable, Protocol, Sequence
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs import EnvBase
+from tqdm.auto import tqdm
+
+from torchrl_oirl.trainers.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, save_checkpoint
+from torchrl_oirl.trainers.evaluation import evaluate_policy
+from torchrl_oirl.trainers.logging import make_logger
+
+__all__ = ["OnPolicyConfig", "OnPolicyTrainer", "BatchHook", "seed_everything"]
+
+CHECKPOINT_FORMAT = 1
+
+
+@dataclass
+class OnPolicyConfig:
+    """Settings of the on-policy loop; defaults are the paper's MuJoCo table.
+
+    Attributes:
+        total_frames: environment steps to train for.
+        frames_per_batch: steps collected per iteration (2048).
+        epochs: passes over each batch (10).
+        minibatch_size: ``None`` picks the paper's 64 for K=1 and 32 for K>1.
+        lr, adam_eps: Adam settings (3e-4, 1e-5).
+        max_grad_norm: gradient clipping (0.5).
+        checkpoint_every: iterations between checkpoints (the last one is always saved).
+        eval_every: iterations between deterministic evaluations (0: only at the end).
+        eval_episodes: episodes per evaluation.
+        seed: seeds torch, numpy, random and the envs.
+        progress: show a progress bar.
+        device: where the networks and the loss run.
+    """
+
+    total_frames: int = 1_000_000
+    frames_per_batch: int = 2048
+    epochs: int = 10
+    minibatch_size: int | None = None
+    lr: float = 3e-4
+    adam_eps: float = 1e-5
+    max_grad_norm: float = 0.5
+    checkpoint_every: int = 10
+    eval_every: int = 10
+    eval_episodes: int = 10
+    seed: int = 0
+    progress: bool = True
+    device: str = "cpu"
+
+    def validate(self) -> None:
+        for name in ("total_frames", "frames_per_batch", "epochs", "checkpoint_every", "eval_episodes"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}.")
+        if self.minibatch_size is not None and (self.minibatch_size < 1 or self.minibatch_size > self.frames_per_batch):
+            raise ValueError(
+                f"minibatch_size must be in [1, frames_per_batch={self.frames_per_batch}], got {self.minibatch_size}."
+            )
+        if self.eval_every < 0:
+            raise ValueError(f"eval_every must be >= 0, got {self.eval_every}.")
+        if not self.lr > 0 or not self.adam_eps > 0:
+            raise ValueError(f"lr and adam_eps must be > 0, got lr={self.lr}, adam_eps={self.adam_eps}.")
+        if not self.max_grad_norm > 0:
+            raise ValueError(f"max_grad_norm must be > 0, got {self.max_grad_norm}.")
+
+
+class BatchHook(Protocol):
+    """Runs on every collected batch before advantages (e.g. train a discriminator, relabel rewards).
+
+    Returns a dict of scalar metrics. Hooks with ``state_dict``/``load_state_dict`` are checkpointed
+    under their ``name``.
+    """
+
+    name: str
+
+    def __call__(self, batch: TensorDictBase) -> dict[str, float]: ...
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+class OnPolicyTrainer:
+    """Collect → (hooks) → advantages → minibatch epochs → log → checkpoint.
+
+    Args:
+        env_fn: builds the training env (already wrapped with ``make_option_env``).
+        actor, critic: the :class:`~torchrl_oirl.modules.OptionActor` and its critic.
+        loss: a :class:`~torchrl_oirl.objectives.PPOCLoss` (or ``OIRLLoss``) with
+            ``compute_advantage``.
+        config: :class:`OnPolicyConfig`.
+        run_dir: where ``checkpoints/``, logs and results go.
+
+    Keyword Args:
+        logger: ``"csv"`` (default), ``"wandb"`` or ``"none"``.
+        exp_name: name of the run (logger experiment name).
+        eval_env_fn: builds the evaluation env (default: ``env_fn``).
+        batch_hooks: :class:`BatchHook` objects run on each batch before advantages.
+        collector_fn: ``collector_fn(env_fn, policy, frames_per_batch, total_frames, device)``
+            returning a TorchRL collector (default: a single-process ``Collector``);
+            use it for ``MultiSyncCollector`` workers or TorchRL's Ray collector.
+        hparams: extra config stored with the run (printed by recipes, sent to W&B).
+
+    Example:
+        >>> trainer = OnPolicyTrainer(env_fn=..., actor=actor, critic=critic, loss=PPOCLoss(actor, critic),
+        ...                           config=OnPolicyConfig(total_frames=10_000), run_dir="runs/demo")  # doctest: +SKIP
+        >>> history = trainer.train()  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        *,
+        env_fn: Callable[[], EnvBase],
+        actor,
+        critic,
+        loss,
+        config: OnPolicyConfig,
+        run_dir: str | Path,
+        logger: str = "csv",
+        exp_name: str = "run",
+        eval_env_fn: Callable[[], EnvBase] | None = None,
+        batch_hooks: Sequence[BatchHook] = (),
+        collector_fn: Callable[..., Any] | None = None,
+        hparams: dict[str, Any] | None = None,
+    ):
+        config.validate()
+        self.config = config
+        self.env_fn = env_fn
+        self.eval_env_fn = eval_env_fn or env_fn
+        self.device = torch.device(config.device)
+        self.actor = actor.to(self.device)
+        self.critic = critic.to(self.device)
+        self.loss = loss.to(self.device)
+        self.batch_hooks = list(batch_hooks)
+        names = [h.name for h in self.batch_hooks]
+        if len(set(names)) != len(names):
+            raise ValueError(f"Batch hooks need distinct names, got {names}.")
+        self.collector_fn = collector_fn or _default_collector
+        self.run_dir = Path(run_dir)
+        self.checkpoint_dir = self.run_dir / "checkpoints"
+        self.logger_kind = logger
+        self.exp_name = exp_name
+        self.hparams = dict(hparams or {})
+        self.minibatch_size = config.minibatch_size or (64 if actor.num_options == 1 else 32)
+        # deduplicate parameters shared between actor and critic (shared trunk)
+        params = {id(p): p for p in chain(self.actor.parameters(), self.critic.parameters())}
+        self.optimizer = torch.optim.Adam(list(params.values()), lr=config.lr, eps=config.adam_eps)
+        self.frames = 0
+        self.iteration = 0
+        self.run_id: str | None = None
+        self.history: list[dict[str, float]] = []
+        self.logger = None
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "frames": self.frames,
+            "iteration": self.iteration,
+            "num_options": self.actor.num_options,
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "hooks": {h.name: h.state_dict() for h in self.batch_hooks if hasattr(h, "state_dict")},
+            "torch_rng": torch.get_rng_state(),
+            "run_id": self.run_id,
+            "exp_name": self.exp_name,
+            "config": asdict(self.config),
+            "history": [dict(h) for h in self.history],
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state.get("format") != CHECKPOINT_FORMAT:
+            raise CheckpointError(f"Unsupported checkpoint format {state.get('format')!r}.")
+        if state["num_options"] != self.actor.num_options:
+            raise CheckpointError(
+                f"Checkpoint was trained with {state['num_options']} options, this run has {self.actor.num_options}."
+            )
+        try:
+            self.actor.load_state_dict(state["actor"])
+            self.critic.load_state_dict(state["critic"])
+            self.optimizer.load_state_dict(state["optimizer"])
+            for hook in self.batch_hooks:
+                if hasattr(hook, "load_state_dict"):
+                    if hook.name not in state["hooks"]:
+                        raise CheckpointError(f"Checkpoint has no state for batch hook {hook.name!r}.")
+                    hook.load_state_dict(state["hooks"][hook.name])
+        except (RuntimeError, KeyError, ValueError) as err:
+            if isinstance(err, CheckpointError):
+                raise
+            raise CheckpointError(f"Checkpoint does not match this run's networks: {err}") from err
+        self.frames = int(state["frames"])
+        self.iteration = int(state["iteration"])
+        self.run_id = state.get("run_id")
+        self.history = [dict(h) for h in state.get("history", [])]
+        torch.set_rng_state(state["torch_rng"])
+
+    def save(self) -> Path:
+        return save_checkpoint(self.state_dict(), self.checkpoint_dir / "latest.pt")
+
+    def resume(self) -> bool:
+        """Load ``run_dir/checkpoints/latest.pt`` if it exists; returns whether it did."""
+        path = latest_checkpoint(self.checkpoint_dir)
+        if path is None:
+            return False
+        self.load_state_dict(load_checkpoint(path, map_location=self.device))
+        return True
+
+    # ------------------------------------------------------------------ loop
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """``epochs`` passes of shuffled minibatches over a flat batch with advantages."""
+        cfg = self.config
+        keys = [k for k in self.loss.in_keys if k in batch.keys(True)]
+        flat = batch.select(*keys).reshape(-1).to(self.device)
+        n = flat.shape[0]
+        sums: dict[str, torch.Tensor] = {}
+        count = 0
+        for _ in range(cfg.epochs):
+            # one gather per epoch, then cheap contiguous slices
+            for minibatch in flat[torch.randperm(n, device=flat.device)].split(self.minibatch_size):
+                out = self.loss(minibatch)
+                total = sum(v for k, v in out.items() if k.startswith("loss_"))
+                self.optimizer.zero_grad(set_to_none=True)
+                total.backward()
+                grad_norm = torch.nn.utils.clip_grad_norm_(self.optimizer.param_groups[0]["params"], cfg.max_grad_norm)
+                self.optimizer.step()
+                out = out.detach()
+                out.set("grad_norm", grad_norm.detach())
+                for k, v in out.items():
+                    sums[k] = sums.get(k, 0) + v
+                count += 1
+        metrics = {}
+        for k, v in sums.items():
+            v = v / count
+            if v.numel() == 1:
+                metrics[f"train/{k}"] = float(v)
+            else:
+                for i, x in enumerate(v.reshape(-1).tolist()):
+                    metrics[f"train/{k}_{i}"] = x
+        return metrics
+
+    def evaluate(self, env: EnvBase) -> dict[str, float]:
+        self.actor.eval()
+        res = evaluate_policy(env, self.actor, self.config.eval_episodes, deterministic=True)
+        self.actor.train()
+        return {"eval/return_mean": float(res["returns"].mean()), "eval/return_std": float(res["returns"].std(unbiased=False)),
+                "eval/length_mean": float(res["lengths"].float().mean())}
+
+    def train(self, resume: bool = True) -> list[dict[str, float]]:
+        """Run until ``config.total_frames``; resumes from the latest checkpoint when ``resume``."""
+        cfg = self.config
+        resumed = self.resume() if resume else False
+        if not resumed:
+            seed_everything(cfg.seed)
+        self.logger, self.run_id = make_logger(
+            self.logger_kind, self.run_dir, self.exp_name, run_id=self.run_id,
+            config={**asdict(cfg), **self.hparams},
+        )
+        remaining = cfg.total_frames - self.frames
+        if remaining <= 0:
+            return self.history
+        # round up to whole batches; the collector counts frames itself
+        remaining = math.ceil(remaining / cfg.frames_per_batch) * cfg.frames_per_batch
+        env_seed = cfg.seed + self.frames
+        collector = self.collector_fn(
+            _seeded(self.env_fn, env_seed), self.actor, cfg.frames_per_batch, remaining, self.device
+        )
+        eval_env = self.eval_env_fn()
+        eval_env.set_seed(cfg.seed + 10_000)
+        pbar = tqdm(total=cfg.total_frames, initial=self.frames, disable=not cfg.progress, unit="step", dynamic_ncols=True)
+        t_start, frames_start = time.perf_counter(), self.frames
+        last_eval: dict[str, float] = {}
+        try:
+            for batch in collector:
+                t_iter = time.perf_counter()
+                self.frames += batch.numel()
+                self.iteration += 1
+                metrics: dict[str, float] = {}
+                metrics.update(_episode_stats(batch))
+                for hook in self.batch_hooks:
+                    metrics.update(hook(batch))
+                self.loss.compute_advantage(batch)
+                metrics.update(self.update(batch))
+                if cfg.eval_every and self.iteration % cfg.eval_every == 0:
+                    last_eval = self.evaluate(eval_env)
+                    metrics.update(last_eval)
+                elapsed = time.perf_counter() - t_start
+                metrics["time/steps_per_s"] = (self.frames - frames_start) / max(elapsed, 1e-9)
+                metrics["time/update_s"] = time.perf_counter() - t_iter
+                metrics["frames"] = self.frames
+                self._log(metrics)
+                pbar.update(batch.numel())
+                pbar.set_postfix(
+                    ret=f"{metrics.get('train/episode_return', float('nan')):.1f}",
+                    eval=f"{last_eval.get('eval/return_mean', float('nan')):.1f}",
+                    sps=f"{metrics['time/steps_per_s']:.0f}",
+                )
+                if self.iteration % cfg.checkpoint_every == 0:
+                    self.save()
+                if self.frames >= cfg.total_frames:
+                    break
+        finally:
+            collector.shutdown()
+            pbar.close()
+        if not (cfg.eval_every and self.iteration % cfg.eval_every == 0):
+            final = self.evaluate(eval_env)
+            final["frames"] = self.frames
+            self._log(final)
+        self.save()
+        eval_env.close()
+        return self.history
+
+    def _log(self, metrics: dict[str, float]) -> None:
+        metrics = {k: float(v) for k, v in metrics.items()}
+        self.history.append(metrics)
+        if self.logger is not None:
+            for k, v in metrics.items():
+                if k != "frames" and math.isfinite(v):
+                    self.logger.log_scalar(k, v, step=self.frames)
+
+
+def _episode_stats(batch: TensorDictBase) -> dict[str, float]:
+    """Mean return and length of the episodes that ended in this batch (``RewardSum``/``StepCounter`` keys)."""
+    done = batch.get(("next", "done"), None)
+    ep_ret = batch.get(("next", "episode_reward"), None)
+    out: dict[str, float] = {}
+    if done is None or ep_ret is None or not done.any():
+        return out
+    out["train/episode_return"] = float(ep_ret[done].mean())
+    ep_len = batch.get(("next", "step_count"), None)
+    if ep_len is not None:
+        out["train/episode_length"] = float(ep_len[done].float().mean())
+    return out
+
+
+def _seeded(env_fn: Callable[[], EnvBase], seed: int) -> Callable[[], EnvBase]:
+    def make() -> EnvBase:
+        env = env_fn()
+        env.set_seed(seed)
+        return env
+
+    return make
+
+
+def _default_collector(env_fn, policy, frames_per_batch, total_frames, device):
+    return Collector(env_fn, policy, frames_per_batch=frames_per_batch, total_frames=total_frames, device=device)

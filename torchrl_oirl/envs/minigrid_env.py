@@ -28,7 +28,12 @@ are in both the observation and the state spec, so ``step_mdp``, collectors and
 (or those flagged in ``td["_reset"]``) into the snapshot ``td["sim_state"]``;
 ``td["step_count"]``, when present, overrides the snapshot's step count. Stepping
 a restored env gives exactly the same next image, direction, reward, done flags
-and ``sim_state`` as stepping the original.
+and ``sim_state`` as stepping the original. Without ``set_state`` the flagged envs
+start a fresh episode and any state in ``td`` is ignored. As everywhere in TorchRL,
+on a partial reset the rows *not* flagged are copied from ``td`` into the output,
+so ``td`` should hold their current data (as the collectors' tensordicts do).
+A snapshot holds the whole grid, so it may be restored into any env of the same
+grid size (even another variant).
 
 Example:
     >>> from functools import partial

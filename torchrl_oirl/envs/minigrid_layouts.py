@@ -89,8 +89,6 @@ class AsciiLayoutEnv(MiniGridEnv):
     otherwise; lava ends the episode with 0.
     """
 
-    mission_text = "get to the green goal square"
-
     def __init__(self, size: int, max_steps: int | None = None, **kwargs):
         if max_steps is None:
             max_steps = 4 * size * size
@@ -101,13 +99,19 @@ class AsciiLayoutEnv(MiniGridEnv):
         if len(rows) != size or any(len(r) != size for r in rows):  # guards subclass bugs
             raise AssertionError(f"{type(self).__name__}.layout_rows() is not {size}x{size}.")
         super().__init__(
-            mission_space=MissionSpace(mission_func=lambda: self.mission_text),
+            mission_space=MissionSpace(mission_func=self._mission),
             width=size,
             height=size,
             max_steps=max_steps,
             see_through_walls=False,
             **kwargs,
         )
+
+    @staticmethod
+    def _mission() -> str:
+        # Static (minigrid wants a zero-argument function) and not a lambda, so the
+        # env pickles for multi-process collectors.
+        return "get to the green goal square"
 
     def layout_rows(self) -> list[str]:  # pragma: no cover - abstract
         """The map, one string per row (``rows[y][x]``), legend in the module docstring."""
@@ -130,7 +134,7 @@ class AsciiLayoutEnv(MiniGridEnv):
                         self.goal_pos = (x, y)
                 elif char != ".":
                     raise ValueError(f"Unknown map character {char!r} at ({x}, {y}).")
-        self.mission = self.mission_text
+        self.mission = self._mission()
 
 
 # --------------------------------------------------------------------------- LavaCrossing
@@ -191,6 +195,10 @@ class LavaCrossingEnv(AsciiLayoutEnv):
     VARIANTS = ("M", "R")
     MIN_SIZE = 5
 
+    @staticmethod
+    def _mission() -> str:
+        return "avoid the lava and get to the green goal square"
+
     def __init__(self, variant: str = "M", size: int = 9, max_steps: int | None = None, **kwargs):
         _check_choice("LavaCrossing variant", variant, self.VARIANTS)
         _check_size("LavaCrossing", size, self.MIN_SIZE)
@@ -198,8 +206,6 @@ class LavaCrossingEnv(AsciiLayoutEnv):
         self.lava_row = size // 2
         self.opening_pos = (size // 2 if variant == "M" else size - 2, self.lava_row)
         super().__init__(size=size, max_steps=max_steps, **kwargs)
-
-    mission_text = "avoid the lava and get to the green goal square"
 
     def layout_rows(self) -> list[str]:
         return lava_crossing_map(self.variant, self.size)
@@ -253,9 +259,10 @@ class FlowerMazeEnv(AsciiLayoutEnv):
     The blockade (lava by default, or a wall) fills the right petal's tip in variant
     ``"R"`` and the top petal's tip in variant ``"T"``, so the only route to the goal
     goes through the top petal on R and through the right petal on T. The two
-    variants differ in these two cells only, and the open routes are mirror images
-    across the anti-diagonal (the one asymmetry: the agent faces north, so the T
-    route needs one more turn). Default ``size=11``::
+    variants differ in these two cells only, and the maze is symmetric about the
+    anti-diagonal, so both open routes take the same number of moves (only the
+    number of turns differs, because the agent starts facing north). Default
+    ``size=11``::
 
         FlowerMaze-R         FlowerMaze-T
         ###########          ###########
@@ -270,7 +277,7 @@ class FlowerMazeEnv(AsciiLayoutEnv):
         ####...####          ####...####
         ###########          ###########
 
-    Shortest episodes at ``size=11``: 11 actions on R, 12 on T.
+    Shortest episodes at ``size=11``: 11 actions on R, 10 on T (8 moves each).
 
     Args:
         variant: ``"R"`` (right petal blocked) or ``"T"`` (top petal blocked).

@@ -23,7 +23,7 @@ Example:
     >>> a, b = LavaCrossingEnv("M"), LavaCrossingEnv("M")
     >>> _ = a.reset(); _ = b.reset()
     >>> _ = a.step(2); _ = a.step(1)
-    >>> restore_sim_state(b, encode_sim_state(a))
+    >>> _ = restore_sim_state(b, encode_sim_state(a))
     >>> (b.agent_pos, b.agent_dir, b.step_count) == (a.agent_pos, a.agent_dir, a.step_count)
     True
 """

@@ -109,6 +109,8 @@ class MujocoBatchEnv(EnvBase):
     #: Names of the entries that fully describe the state of each env.
     state_keys = ("sim_state", "step_count")
     _supports_set_state = True
+    # frame_skip is done by mj_step(nstep=...); stops EnvBase from adding a FrameSkipTransform.
+    _has_frame_skip = True
     metadata = {"render_modes": ["rgb_array"]}
 
     #: Run ``mj_forward`` after every step so derived quantities (``xpos``,

@@ -166,7 +166,7 @@ class OnPolicyTrainer:
         self.minibatch_size = config.minibatch_size or (64 if actor.num_options == 1 else 32)
         # deduplicate parameters shared between actor and critic (shared trunk)
         params = {id(p): p for p in chain(self.actor.parameters(), self.critic.parameters())}
-        self.optimizer = torch.optim.Adam(list(params.values()), lr=config.lr, eps=config.adam_eps)
+        self.optimizer = torch.optim.Adam(list(params.values()), lr=config.lr, eps=config.adam_eps, foreach=True)
         self.frames = 0
         self.iteration = 0
         self.run_id: str | None = None

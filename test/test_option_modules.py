@@ -1,0 +1,213 @@
+"""Option modules: persistence, exact re-scoring, K=1 reduction, specs, bad input."""
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torchrl.collectors import Collector
+from torchrl.envs import GymEnv, SerialEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules import IndependentNormal, ProbabilisticActor, TanhNormal
+
+from torchrl_oirl.envs.option_carry import make_option_env
+from torchrl_oirl.modules import (
+    CategoricalIntraOptionPolicy,
+    EpsilonGreedyOptionSelector,
+    GaussianIntraOptionPolicy,
+    MiniGridConvEncoder,
+    MLPEncoder,
+    OptionActor,
+    OptionCritic,
+    OptionKeys,
+    OptionSelector,
+    TerminationHead,
+    make_option_actor_critic,
+)
+
+OBS, ACT = 3, 2
+
+
+def _actor(k, beta=None, distribution="tanh_normal"):
+    actor = OptionActor(
+        OptionSelector(MLPEncoder(OBS), k),
+        TerminationHead(MLPEncoder(OBS), k) if k > 1 else None,
+        GaussianIntraOptionPolicy(MLPEncoder(OBS), k, ACT, distribution=distribution),
+    )
+    if beta is not None:
+        lin = actor.termination.module.head.linear
+        torch.nn.init.zeros_(lin.weight)
+        torch.nn.init.constant_(lin.bias, 30.0 if beta == 1 else -30.0)
+    return actor
+
+
+def _rollout(actor, n_envs=3, steps=60, k=4):
+    env = make_option_env(SerialEnv(n_envs, lambda: GymEnv("Pendulum-v1")), k)
+    env.set_seed(0)
+    with set_exploration_type(ExplorationType.RANDOM):
+        return env.rollout(steps, actor, break_when_any_done=False)
+
+
+def test_beta_zero_keeps_option_within_episode():
+    td = _rollout(_actor(4, beta=0), n_envs=3, steps=50)
+    opts = td["option"]  # [n_envs, T]
+    assert (opts == opts[:, :1]).all()
+    assert td["option_terminated"][:, 0].all() and not td["option_terminated"][:, 1:].any()
+
+
+def test_beta_one_resamples_every_step():
+    td = _rollout(_actor(4, beta=1), n_envs=2, steps=200)
+    assert td["option_terminated"].all()
+    # with 4 options drawn at every step, the option changes often
+    changes = (td["option"][:, 1:] != td["option"][:, :-1]).float().mean()
+    assert changes > 0.5
+
+
+def test_option_resampled_at_reset_and_envs_independent():
+    actor = _actor(4, beta=0)
+    env = make_option_env(SerialEnv(8, lambda: GymEnv("Pendulum-v1", max_episode_steps=20)), 4)
+    env.set_seed(1)
+    with set_exploration_type(ExplorationType.RANDOM):
+        td = env.rollout(60, actor, break_when_any_done=False)
+    init = td["is_init"].squeeze(-1)
+    assert (td["option_terminated"] == init).all()  # β≡0: new options only at episode starts
+    assert init[:, 20].all() and init[:, 40].all()
+    # per-env options are drawn independently: not all envs share one option
+    assert len(set(td["option"][:, 0].tolist())) > 1
+    # the carried prev_option is the previous step's option inside an episode
+    inside = ~init[:, 1:]
+    assert (td["prev_option"][:, 1:][inside] == td["option"][:, :-1][inside]).all()
+
+
+@pytest.mark.parametrize("distribution", ["tanh_normal", "normal"])
+def test_exact_rescoring_gives_zero_log_ratio(distribution):
+    actor = _actor(4, distribution=distribution)
+    td = _rollout(actor, n_envs=2, steps=100)
+    log_ratio = actor.log_prob(td) - td["action_log_prob"]
+    assert log_ratio.abs().max() < 1e-5
+    ev = actor.evaluate(td)
+    assert (ev["action_log_prob"] - td["action_log_prob"]).abs().max() < 1e-5
+    # option log-prob under the selector is exact too
+    lp = ev["option_logits"].log_softmax(-1).gather(-1, td["option"].unsqueeze(-1)).squeeze(-1)
+    assert (lp - td["option_log_prob"]).abs().max() < 1e-6
+
+
+def test_k1_matches_plain_torchrl_actor():
+    actor = _actor(1)
+    intra = actor.intra_option_policy
+
+    class Head(torch.nn.Module):
+        def forward(self, obs):
+            loc, scale = intra.params(obs)
+            return loc[..., 0, :], scale[..., 0, :]
+
+    plain = ProbabilisticActor(
+        TensorDictModule(Head(), in_keys=["observation"], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": intra.low, "high": intra.high},
+        return_log_prob=True,
+    )
+    obs = torch.randn(16, OBS)
+    td = TensorDict({"observation": obs, "prev_option": torch.zeros(16, dtype=torch.long),
+                     "is_init": torch.zeros(16, 1, dtype=torch.bool)}, [16])
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        a1 = actor(td.clone())["action"]
+        a2 = plain(td.clone())["action"]
+    torch.testing.assert_close(a1, a2)
+    d_plain = plain.get_dist(td)
+    d_ours = actor.get_dist(actor(td.clone()))
+    x = d_plain.sample()
+    torch.testing.assert_close(d_ours.log_prob(x), d_plain.log_prob(x))
+    with set_exploration_type(ExplorationType.RANDOM):
+        out = actor(td.clone())
+    assert (out["option"] == 0).all() and (out["option_log_prob"] == 0).all()
+
+
+def test_option_critic_state_value():
+    critic = OptionCritic(MLPEncoder(OBS), 3)
+    q = torch.tensor([[1.0, 2.0, 3.0]])
+    logits = torch.log(torch.tensor([[0.2, 0.3, 0.5]]))
+    assert torch.allclose(critic.state_value(q, logits), torch.tensor([0.2 + 0.6 + 1.5]))
+
+
+def test_epsilon_greedy_selector():
+    critic = OptionCritic(MLPEncoder(OBS), 4)
+    sel = EpsilonGreedyOptionSelector(critic, epsilon=0.2)
+    obs = torch.randn(5, OBS)
+    probs = sel.logits(obs).exp()
+    greedy = critic.values(obs).argmax(-1)
+    assert torch.allclose(probs.sum(-1), torch.ones(5))
+    assert torch.allclose(probs.gather(-1, greedy[:, None]).squeeze(-1), torch.full((5,), 0.8 + 0.05))
+    assert len(list(sel.parameters())) == 0  # parameters stay with the critic
+
+
+def test_discrete_heads_and_minigrid_encoder():
+    enc = MiniGridConvEncoder()
+    pi = CategoricalIntraOptionPolicy(_Stack(enc), 2, n_actions=3, in_keys=["image", "direction"])
+    image = torch.randint(0, 10, (6, 7, 7, 3), dtype=torch.uint8)
+    direction = torch.randint(0, 4, (6,))
+    (logits,) = pi.params(image, direction)
+    assert logits.shape == (6, 2, 3)
+    d = pi.dist(logits, torch.tensor([0, 1, 0, 1, 0, 1]))
+    assert d.sample().shape == (6,)
+    assert d.deterministic_sample.shape == (6,)
+
+
+class _Stack(torch.nn.Module):
+    def __init__(self, enc):
+        super().__init__()
+        self.enc = enc
+        self.out_features = enc.out_features
+
+    def forward(self, *x):
+        return self.enc(*x)
+
+
+def test_collector_batches_match_specs_mujoco():
+    env = make_option_env(GymEnv("HalfCheetah-v5"), 2)
+    actor, critic = make_option_actor_critic(env, 2)
+    col = Collector(env, actor, frames_per_batch=64, total_frames=64)
+    batch = next(iter(col))
+    col.shutdown()
+    spec = actor.output_spec(env.action_spec_unbatched)
+    for key in spec.keys():
+        leaf = spec[key]
+        assert leaf.expand(*batch.shape, *leaf.shape).is_in(batch[key]), key
+    for key, leaf in env.observation_spec_unbatched.items(True, True):
+        assert leaf.expand(*batch.shape, *leaf.shape).is_in(batch["next", key]), key
+    assert batch["action"].shape == (64, 6)
+
+
+def test_bad_inputs_raise_clear_errors():
+    with pytest.raises(ValueError, match="num_options"):
+        OptionSelector(MLPEncoder(OBS), 0)
+    with pytest.raises(ValueError, match="num_options"):
+        TerminationHead(MLPEncoder(OBS), 1.5)
+    actor = _actor(2)
+    td = TensorDict({"observation": torch.randn(4, OBS + 1), "prev_option": torch.zeros(4, dtype=torch.long),
+                     "is_init": torch.ones(4, 1, dtype=torch.bool)}, [4])
+    with pytest.raises(ValueError, match="expects observations with 3 features"):
+        actor(td)
+    with pytest.raises(KeyError, match="observation"):
+        actor(TensorDict({"obs": torch.randn(4, OBS)}, [4]))
+    with pytest.raises(KeyError, match="prev_option"):
+        actor(TensorDict({"observation": torch.randn(4, OBS), "is_init": torch.ones(4, 1, dtype=torch.bool)}, [4]))
+    with pytest.raises(ValueError, match="Unknown option key"):
+        OptionKeys().replace(optoin="x")
+    with pytest.raises(ValueError, match="disagree on the number of options"):
+        OptionActor(OptionSelector(MLPEncoder(OBS), 2), TerminationHead(MLPEncoder(OBS), 2),
+                    GaussianIntraOptionPolicy(MLPEncoder(OBS), 3, ACT))
+    with pytest.raises(ValueError, match="reads"):
+        OptionActor(OptionSelector(MLPEncoder(OBS), 2, in_keys="obs"), TerminationHead(MLPEncoder(OBS), 2),
+                    GaussianIntraOptionPolicy(MLPEncoder(OBS), 2, ACT))
+
+
+def test_custom_keys():
+    keys = OptionKeys(option="opt", prev_option="prev", action_log_prob="alp")
+    actor = OptionActor(OptionSelector(MLPEncoder(OBS), 2), TerminationHead(MLPEncoder(OBS), 2),
+                        GaussianIntraOptionPolicy(MLPEncoder(OBS), 2, ACT), keys=keys)
+    env = make_option_env(GymEnv("Pendulum-v1"), 2, keys)
+    with set_exploration_type(ExplorationType.RANDOM):
+        td = env.rollout(10, actor)
+    assert {"opt", "prev", "alp"} <= set(td.keys())
+    assert "option" not in td.keys()
+    assert (td["prev"][1:] == td["opt"][:-1]).all()

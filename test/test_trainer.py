@@ -1,0 +1,96 @@
+"""On-policy trainer: smoke run, checkpoint round trip, resume, corrupt checkpoints, loggers."""
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from torchrl.envs import GymEnv
+
+from torchrl_oirl.envs.option_carry import make_option_env
+from torchrl_oirl.modules import make_option_actor_critic
+from torchrl_oirl.objectives import PPOCLoss
+from torchrl_oirl.trainers import CheckpointError, OnPolicyConfig, OnPolicyTrainer, load_checkpoint
+
+
+def _trainer(tmp_path, k=2, total=1024, logger="csv", **cfg):
+    env_fn = lambda: make_option_env(GymEnv("Pendulum-v1"), k)  # noqa: E731
+    actor, critic = make_option_actor_critic(env_fn(), k)
+    config = OnPolicyConfig(total_frames=total, frames_per_batch=256, epochs=2, minibatch_size=64,
+                            eval_every=0, eval_episodes=1, checkpoint_every=1, progress=False, **cfg)
+    return OnPolicyTrainer(env_fn=env_fn, actor=actor, critic=critic, loss=PPOCLoss(actor, critic),
+                           config=config, run_dir=tmp_path, logger=logger, exp_name="t")
+
+
+def test_smoke_run_logs_and_checkpoints(tmp_path):
+    tr = _trainer(tmp_path, total=2048)
+    history = tr.train()
+    assert tr.frames == 2048 and tr.iteration == 8
+    assert any("train/loss_objective" in h for h in history)
+    assert "eval/return_mean" in history[-1]
+    assert (tmp_path / "checkpoints" / "latest.pt").is_file()
+    csvs = list((tmp_path / "t").rglob("*.csv"))
+    assert any("loss_objective" in p.name for p in csvs)
+
+
+def test_checkpoint_round_trip_and_resume(tmp_path):
+    tr = _trainer(tmp_path, total=512)
+    tr.train()
+    state = load_checkpoint(tmp_path / "checkpoints" / "latest.pt")
+    tr2 = _trainer(tmp_path, total=1024)
+    assert tr2.resume()
+    for (n, a), (_, b) in zip(tr.actor.state_dict().items(), tr2.actor.state_dict().items()):
+        assert torch.equal(a, b), n
+    opt1, opt2 = tr.optimizer.state_dict(), tr2.optimizer.state_dict()
+    for i in opt1["state"]:
+        assert torch.equal(opt1["state"][i]["exp_avg"], opt2["state"][i]["exp_avg"])
+    assert tr2.frames == state["frames"] == 512 and tr2.iteration == 2
+    run_id = tr2.run_id
+    tr2.train()  # continues the same run up to 1024 frames
+    assert tr2.frames == 1024 and tr2.iteration == 4 and tr2.run_id == run_id
+    assert len([h for h in tr2.history if "train/loss_objective" in h]) == 4
+
+
+def test_corrupt_or_mismatched_checkpoint_errors(tmp_path):
+    tr = _trainer(tmp_path, total=256)
+    tr.train()
+    path = tmp_path / "checkpoints" / "latest.pt"
+    good = path.read_bytes()
+    path.write_bytes(good[: len(good) // 2])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        _trainer(tmp_path).resume()
+    path.write_bytes(good)
+    with pytest.raises(CheckpointError, match="options"):
+        _trainer(tmp_path, k=3).resume()
+
+
+def test_checkpoint_refuses_arbitrary_pickles(tmp_path):
+    import pickle
+
+    class Evil:
+        def __reduce__(self):
+            return (print, ("pwned",))
+
+    path = tmp_path / "checkpoints" / "latest.pt"
+    path.parent.mkdir(parents=True)
+    torch.save({"format": 1, "x": Evil()}, path, pickle_module=pickle)
+    with pytest.raises(CheckpointError):
+        load_checkpoint(path)
+
+
+def test_bad_config_values():
+    with pytest.raises(ValueError, match="frames_per_batch"):
+        OnPolicyConfig(frames_per_batch=0).validate()
+    with pytest.raises(ValueError, match="minibatch_size"):
+        OnPolicyConfig(frames_per_batch=64, minibatch_size=128).validate()
+    with pytest.raises(ValueError, match="lr"):
+        OnPolicyConfig(lr=-1.0).validate()
+
+
+def test_wandb_offline_writes_run_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    tr = _trainer(tmp_path, total=256, logger="wandb")
+    tr.train()
+    tr.logger.experiment.finish()
+    runs = list((tmp_path / "wandb").glob("offline-run-*"))
+    assert runs, list(tmp_path.rglob("*"))[:20]

@@ -260,8 +260,10 @@ def test_restore_errors():
         env.reset(bad, set_state=True)
     with pytest.raises(ValueError, match="different layout size"):
         minigrid_state.restore_sim_state(env.layouts[0], np.zeros(10, dtype=np.int64))
-    with pytest.raises(ValueError, match="not in 0..2"):
+    before = [(mg.agent_pos, mg.agent_dir, mg.step_count) for mg in env.layouts]
+    with pytest.raises(ValueError, match=r"0\.\.2 .*\(0, 3\)"):
         _step(env, td, [3, 0])
+    assert [(mg.agent_pos, mg.agent_dir, mg.step_count) for mg in env.layouts] == before
 
 
 def test_seeding_is_deterministic():

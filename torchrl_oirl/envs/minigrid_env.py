@@ -121,7 +121,9 @@ class MiniGridMazeEnv(EnvBase):
             if (mg.width, mg.height, mg.max_steps, mg.agent_view_size) != (
                 first.width, first.height, first.max_steps, first.agent_view_size
             ):
-                raise ValueError("make_layout must return envs of one grid size, max_steps and view size.")
+                raise ValueError(
+                    "make_layout must return envs of one grid size, max_steps and view size."
+                )
         self.max_steps = int(first.max_steps)
         self.sim_state_dim = sim_state_dim(first.width, first.height)
         view = first.agent_view_size
@@ -184,12 +186,16 @@ class MiniGridMazeEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action").reshape(self.num_envs).tolist()
+        bad = [(i, a) for i, a in enumerate(action) if not 0 <= a < len(NAVIGATION_ACTIONS)]
+        if bad:  # checked before stepping any env, so a bad batch leaves all of them untouched
+            raise ValueError(
+                f"actions must be in 0..{len(NAVIGATION_ACTIONS) - 1} (left, right, forward); "
+                f"got (env, action) {bad}."
+            )
         reward = np.zeros((self.num_envs, 1), dtype=np.float32)
         terminated = np.zeros((self.num_envs, 1), dtype=bool)
         truncated = np.zeros((self.num_envs, 1), dtype=bool)
         for i, (mg, a) in enumerate(zip(self.layouts, action)):
-            if not 0 <= a < len(NAVIGATION_ACTIONS):
-                raise ValueError(f"action {a} of env {i} is not in 0..{len(NAVIGATION_ACTIONS) - 1}.")
             obs, r, term, trunc, _ = mg.step(NAVIGATION_ACTIONS[a])
             reward[i, 0], terminated[i, 0], truncated[i, 0] = r, term, trunc
             self._refresh(i, obs)  # grid unchanged by navigation: cached code stays valid

@@ -1,8 +1,10 @@
 """TensorDict-native modules for a policy over options and the per-option AIRL discriminator."""
+from torchrl_oirl.modules.discriminator import OptionAIRLDiscriminator
 from torchrl_oirl.modules.encoders import MiniGridConvEncoder, MLPEncoder
 from torchrl_oirl.modules.factory import ConvMLPEncoder, make_option_actor_critic, observation_keys_for
 from torchrl_oirl.modules.intra_option import CategoricalIntraOptionPolicy, GaussianIntraOptionPolicy, gather_option
 from torchrl_oirl.modules.keys import OptionKeys
+from torchrl_oirl.modules.normalization import ObservationNormalizer
 from torchrl_oirl.modules.option_actor import OptionActor
 from torchrl_oirl.modules.option_heads import (
     EpsilonGreedyOptionSelector,
@@ -27,5 +29,7 @@ __all__ = [
     "OptionActor",
     "gather_option",
     "make_option_actor_critic",
+    "OptionAIRLDiscriminator",
+    "ObservationNormalizer",
     "observation_keys_for",
 ]

@@ -1,0 +1,140 @@
+"""The generator side of oIRL: relabel a rollout with the learned per-option reward, then PPOC."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.objectives import LossModule
+
+from torchrl_oirl.modules.discriminator import OptionAIRLDiscriminator
+from torchrl_oirl.modules.intra_option import gather_option
+from torchrl_oirl.objectives.ppoc import PPOCLoss
+
+__all__ = ["OIRLLoss"]
+
+
+class OIRLLoss(LossModule):
+    """PPOC on the learned reward r_ω = log D_ω − log(1 − D_ω) = f_ω(s, a, s') − log π_ω(a|s).
+
+    :meth:`relabel` writes the learned reward of the executed option into
+    ``("next", "reward")`` (the env's reward is kept as ``("next", "env_reward")``), with no
+    gradient into the discriminator; :meth:`forward` and :meth:`compute_advantage` are the
+    wrapped :class:`PPOCLoss`'s (re-used, not copied). With K = 1 this is AIRL + PPO.
+
+    ``reward_type``: ``"airl"`` (f − log π, default), ``"f"`` (the shaped f alone) or
+    ``"g"`` (the disentangled g_ω(s) alone).
+
+    Composing both losses in your own loop (one oIRL iteration)::
+
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.collectors import Collector
+        >>> from torchrl_oirl.envs import make_env
+        >>> from torchrl_oirl.envs.option_carry import make_option_env
+        >>> from torchrl_oirl.modules import make_option_actor_critic, OptionAIRLDiscriminator
+        >>> from torchrl_oirl.objectives import OIRLLoss, PPOCLoss, RecursiveDiscriminatorLoss
+        >>> K = 2
+        >>> env = make_option_env(make_env("GridWorld"), K)
+        >>> actor, critic = make_option_actor_critic(env, K)
+        >>> disc = OptionAIRLDiscriminator(env.observation_spec["observation"].shape[-1], K)
+        >>> d_loss = RecursiveDiscriminatorLoss(disc, actor, depth=1,
+        ...                                     lookahead_env_fn=lambda n: make_env("GridWorld", num_envs=n))
+        >>> oirl = OIRLLoss(PPOCLoss(actor, critic), disc)
+        >>> d_opt = torch.optim.Adam(disc.parameters(), lr=1e-3)
+        >>> opt = torch.optim.Adam(list(actor.parameters()) + list(critic.parameters()), lr=3e-4)
+        >>> collector = Collector(env, actor, frames_per_batch=64, total_frames=64)
+        >>> batch = next(iter(collector)).reshape(-1)
+        >>> expert = batch.clone()  # stand-in: load real demonstrations with torchrl_oirl.data
+        >>> d_out = d_loss(TensorDict({"expert": expert, "generated": batch}, []))
+        >>> d_opt.zero_grad(); d_out["loss_discriminator"].backward(); d_opt.step()
+        >>> _ = oirl.relabel(batch)
+        >>> _ = oirl.compute_advantage(batch)
+        >>> out = oirl(batch)
+        >>> opt.zero_grad(); sum(v for k, v in out.items() if k.startswith("loss_")).backward(); opt.step()
+        >>> collector.shutdown()
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Configurable keys.
+
+        Attributes:
+            reward: where the learned reward is written (``("next", "reward")``).
+            env_reward: where the env's reward is kept (``("next", "env_reward")``).
+            action, option, action_log_prob: the executed option and action.
+            terminated: whether s' is terminal.
+        """
+
+        reward: NestedKey = ("next", "reward")
+        env_reward: NestedKey = ("next", "env_reward")
+        action: NestedKey = "action"
+        option: NestedKey = "option"
+        action_log_prob: NestedKey = "action_log_prob"
+        terminated: NestedKey = ("next", "terminated")
+
+    tensor_keys: _AcceptedKeys
+    default_keys = _AcceptedKeys
+
+    def __init__(self, ppoc_loss: PPOCLoss, discriminator: OptionAIRLDiscriminator, *, reward_type: str = "airl"):
+        super().__init__()
+        if reward_type not in ("airl", "f", "g"):
+            raise ValueError(f"reward_type must be 'airl', 'f' or 'g', got {reward_type!r}.")
+        if discriminator.num_options != ppoc_loss.num_options:
+            raise ValueError(
+                f"discriminator has {discriminator.num_options} options, the PPOC loss {ppoc_loss.num_options}."
+            )
+        self.ppoc_loss = ppoc_loss
+        self._discriminator = [discriminator]  # read-only here: trained by RecursiveDiscriminatorLoss
+        self.reward_type = reward_type
+
+    @property
+    def discriminator(self) -> OptionAIRLDiscriminator:
+        return self._discriminator[0]
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        pass
+
+    @property
+    def in_keys(self):
+        return self.ppoc_loss.in_keys
+
+    @property
+    def out_keys(self):
+        return self.ppoc_loss.out_keys
+
+    @property
+    def num_options(self) -> int:
+        return self.ppoc_loss.num_options
+
+    @torch.no_grad()
+    def learned_reward(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """r_ω of the executed option for every transition (shape of ``("next", "reward")``)."""
+        k = self.tensor_keys
+        actor = self.ppoc_loss.actor_network
+        obs, next_obs = actor.observations(tensordict), actor.observations(tensordict, next_=True)
+        action, option = tensordict.get(k.action), tensordict.get(k.option)
+        disc = self.discriminator
+        if self.reward_type == "g":
+            r = gather_option(disc.reward(obs, action), option, -1)
+        else:
+            f = gather_option(disc.f(obs, action, next_obs, tensordict.get(k.terminated)), option, -1)
+            r = f - tensordict.get(k.action_log_prob) if self.reward_type == "airl" else f
+        return r.unsqueeze(-1)
+
+    @torch.no_grad()
+    def relabel(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Replace the env reward by the learned one, in place (the env's is kept under ``env_reward``)."""
+        k = self.tensor_keys
+        reward = tensordict.get(k.reward)
+        if tensordict.get(k.env_reward, None) is None:
+            tensordict.set(k.env_reward, reward.clone())
+        tensordict.set(k.reward, self.learned_reward(tensordict).to(reward.dtype).reshape(reward.shape))
+        return tensordict
+
+    def compute_advantage(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return self.ppoc_loss.compute_advantage(tensordict)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return self.ppoc_loss(tensordict)

@@ -375,8 +375,9 @@ def test_partial_restore_keeps_other_envs_apart():
     td = _advance(env, env.reset(), 4, gen)
     snapshot = td.select(*env.state_keys).clone()
     action = _actions(env, 1, seed=5)[0]
-    reference = env.step(td.clone().set("action", action))["next"]
-    td = _advance(env, step_mdp(env.step(td.set("action", action))), 5, gen)
+    stepped = env.step(td.set("action", action))
+    reference = stepped["next"].clone()
+    td = _advance(env, step_mdp(stepped), 5, gen)
     before = td.select(*env.state_keys).clone()
     # As TorchRL expects, rows that are not reset hold the envs' current data.
     request = before.clone()

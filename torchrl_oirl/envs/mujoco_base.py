@@ -62,6 +62,10 @@ class RenderingUnavailableError(RuntimeError):
     """No OpenGL context (EGL, OSMesa or GLFW) could be created for rendering."""
 
 
+# First failure to create a GL context in this process (see MujocoBatchEnv.render).
+_GL_FAILURE: str | None = None
+
+
 def _state_offset(model: mujoco.MjModel, component: mujoco.mjtState) -> int:
     # mj_getState writes the components in increasing bit order, so a
     # component starts after all lower-bit components of the signature.
@@ -281,26 +285,27 @@ class MujocoBatchEnv(EnvBase):
         mujoco.mj_getState(self.model, data, self._state[i], STATE_SIGNATURE)
         self._read_derived(i, data)
 
-    def _tensor(self, array: np.ndarray) -> torch.Tensor:
-        out = torch.from_numpy(array)
-        return out if self.device.type == "cpu" else out.to(self.device)
-
     def _output(self, reward=None, terminated=None, truncated=None) -> TensorDict:
+        """The current observation, state and flags as a fresh TensorDict (no aliasing)."""
         n = self.num_envs
         if terminated is None:
             terminated = np.zeros(n, dtype=bool)
             truncated = np.zeros(n, dtype=bool)
+        from_numpy = torch.from_numpy
         out = {
-            "observation": self._tensor(self._obs.astype(np.float32)),
-            "sim_state": self._tensor(self._state.copy()),
-            "step_count": self._tensor(self._step_count.reshape(n, 1).copy()),
-            "terminated": self._tensor(terminated.reshape(n, 1)),
-            "truncated": self._tensor(truncated.reshape(n, 1)),
-            "done": self._tensor((terminated | truncated).reshape(n, 1)),
+            "observation": from_numpy(self._obs.astype(np.float32)),
+            "sim_state": from_numpy(self._state.copy()),
+            "step_count": from_numpy(self._step_count.reshape(n, 1).copy()),
+            "terminated": from_numpy(terminated.reshape(n, 1)),
+            "truncated": from_numpy(truncated.reshape(n, 1)),
+            "done": from_numpy((terminated | truncated).reshape(n, 1)),
         }
         if reward is not None:
-            out["reward"] = self._tensor(reward.astype(np.float32).reshape(n, 1))
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+            out["reward"] = from_numpy(reward.astype(np.float32).reshape(n, 1))
+        if self.device.type != "cpu":
+            return TensorDict(out, batch_size=self.batch_size).to(self.device)
+        # Shapes and dtypes are right by construction: skip the checks.
+        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action").detach()
@@ -408,17 +413,23 @@ class MujocoBatchEnv(EnvBase):
                 ``MUJOCO_GL=egl`` or ``osmesa`` before ``mujoco`` is imported on
                 a headless machine).
         """
+        global _GL_FAILURE
         size = (int(height or self.render_height), int(width or self.render_width))
         renderer = self._renderers.get(size)
         if renderer is None:
+            if _GL_FAILURE is not None:
+                # A second attempt after a failed GL context aborts the process
+                # (mujoco 4), so fail fast with the first error.
+                raise RenderingUnavailableError(_GL_FAILURE)
             try:
                 renderer = mujoco.Renderer(self.model, height=size[0], width=size[1])
             except Exception as err:  # GL backends fail with many exception types
-                raise RenderingUnavailableError(
+                _GL_FAILURE = (
                     f"Cannot create a MuJoCo OpenGL context ({type(err).__name__}: {err}). "
                     "On a headless machine set MUJOCO_GL=egl (or osmesa) before mujoco "
                     "is imported."
-                ) from err
+                )
+                raise RenderingUnavailableError(_GL_FAILURE) from err
             self._renderers[size] = renderer
         cam = self._camera_id(camera)
         frames = np.empty((self.num_envs, *size, 3), dtype=np.uint8)
@@ -427,7 +438,8 @@ class MujocoBatchEnv(EnvBase):
             mujoco.mj_forward(self.model, data)
             renderer.update_scene(data, camera=cam)
             frames[i] = renderer.render()
-        return self._tensor(frames)
+        frames = torch.from_numpy(frames)
+        return frames if self.device.type == "cpu" else frames.to(self.device)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         for renderer in self._renderers.values():

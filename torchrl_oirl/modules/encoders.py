@@ -23,8 +23,11 @@ class MLPEncoder(nn.Module):
         in_features: int,
         num_cells: Sequence[int] = (64, 64),
         activation: type[nn.Module] = nn.Tanh,
+        normalizer: nn.Module | None = None,
     ):
         super().__init__()
+        # a shared ObservationNormalizer (same instance in every head that should agree)
+        self.normalizer = normalizer
         if in_features < 1:
             raise ValueError(f"in_features must be >= 1, got {in_features}.")
         if len(num_cells) == 0:
@@ -44,6 +47,8 @@ class MLPEncoder(nn.Module):
                 f"MLPEncoder expects observations with {self.in_features} features, "
                 f"got shape {tuple(observation.shape)}."
             )
+        if self.normalizer is not None:
+            observation = self.normalizer(observation)
         return self.net(observation.to(self.net[0].weight.dtype))
 
 

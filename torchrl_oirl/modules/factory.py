@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import torch
 from torch import nn
 from torchrl.data import Categorical, OneHot
 from torchrl.envs import EnvBase
@@ -10,10 +11,22 @@ from torchrl.envs import EnvBase
 from torchrl_oirl.modules.encoders import MiniGridConvEncoder, MLPEncoder
 from torchrl_oirl.modules.intra_option import CategoricalIntraOptionPolicy, GaussianIntraOptionPolicy
 from torchrl_oirl.modules.keys import OptionKeys
+from torchrl_oirl.modules.normalization import ObservationNormalizer
 from torchrl_oirl.modules.option_actor import OptionActor
 from torchrl_oirl.modules.option_heads import OptionCritic, OptionSelector, TerminationHead, check_num_options
 
 __all__ = ["make_option_actor_critic", "ConvMLPEncoder", "observation_keys_for"]
+
+
+class ConstantEncoder(nn.Module):
+    """A single constant feature: the selector of a one-option policy needs no trunk."""
+
+    out_features = 1
+
+    def forward(self, *inputs):
+        x = inputs[0]
+        batch = x.shape[: x.ndim - (3 if x.ndim >= 4 and x.dtype == torch.uint8 else 1)]
+        return torch.ones(*batch, 1, device=x.device)
 
 
 class ConvMLPEncoder(nn.Module):
@@ -50,12 +63,16 @@ def make_option_actor_critic(
     share_trunk: bool = False,
     distribution: str = "tanh_normal",
     keys: OptionKeys | None = None,
+    normalize_observations: bool = False,
 ) -> tuple[OptionActor, OptionCritic]:
     """An :class:`OptionActor` and :class:`OptionCritic` sized from ``env``'s specs.
 
     Trunks: with ``share_trunk=False`` (default) the intra-option policies, the
     option machinery (π_Ω and β) and the critic each get their own ``num_cells`` tanh
     MLP (or MiniGrid CNN); with ``share_trunk=True`` all heads share one.
+    ``normalize_observations=True`` puts one shared :class:`ObservationNormalizer` in front of
+    every vector trunk (``actor.observation_normalizer``); the trainer updates it from each
+    collected batch and it is frozen everywhere else.
 
     Example:
         >>> from torchrl.envs import GymEnv  # doctest: +SKIP
@@ -73,11 +90,14 @@ def make_option_actor_critic(
         if len(obs_keys) != 1:
             raise ValueError(f"Vector encoders read one observation key, got {obs_keys}.")
         obs_spec = spec[obs_keys[0]]
-        return MLPEncoder(obs_spec.shape[-1], num_cells)
+        return MLPEncoder(obs_spec.shape[-1], num_cells, normalizer=normalizer)
 
+    normalizer = None
+    if normalize_observations and obs_keys != ["image", "direction"]:
+        normalizer = ObservationNormalizer(spec[obs_keys[0]].shape[-1])
     shared = encoder() if share_trunk else None
     actor_trunk = shared or encoder()
-    option_trunk = shared or encoder()
+    option_trunk = shared or (encoder() if num_options > 1 else ConstantEncoder())
     critic_trunk = shared or encoder()
 
     action_spec = env.full_action_spec[keys.action] if keys.action in env.full_action_spec.keys(True) else env.action_spec
@@ -100,5 +120,6 @@ def make_option_actor_critic(
     selector = OptionSelector(option_trunk, num_options, in_keys=obs_keys)
     termination = TerminationHead(option_trunk, num_options, in_keys=obs_keys) if num_options > 1 else None
     actor = OptionActor(selector, termination, intra, keys=keys)
+    actor.observation_normalizer = normalizer
     critic = OptionCritic(critic_trunk, num_options, in_keys=obs_keys)
     return actor, critic

@@ -115,6 +115,8 @@ class OptionActor(TensorDictModuleBase):
         self.keys = keys
         self.num_options = k
         self.default_interaction_type = default_interaction_type
+        # set by make_option_actor_critic when observations are normalised (updated by the trainer)
+        self.observation_normalizer = None
         self.in_keys = obs_keys + [keys.prev_option, keys.is_init]
         self.out_keys = [
             keys.option,

@@ -299,6 +299,10 @@ class OnPolicyTrainer:
                 self.iteration += 1
                 metrics: dict[str, float] = {}
                 metrics.update(_episode_stats(batch))
+                normalizer = getattr(self.actor, "observation_normalizer", None)
+                if normalizer is not None:
+                    # statistics move only here, from collected data (frozen in losses and lookahead)
+                    normalizer.update(batch.get(self.actor.keys.observation_keys[0]))
                 for hook in self.batch_hooks:
                     metrics.update(hook(batch))
                 self.loss.compute_advantage(batch)

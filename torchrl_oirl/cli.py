@@ -1,0 +1,92 @@
+"""Typed dataclass configs as command lines, shared by every recipe.
+
+``parse_config(MyConfig, presets={"paper": {...}})`` turns each field into ``--field``
+(type from the annotation, help from ``field(metadata={"help": ...})``), adds
+``--preset NAME``, validates, prints and returns the config.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import typing
+from pathlib import Path
+from typing import Any, Sequence, TypeVar
+
+__all__ = ["parse_config", "save_config", "config_fields"]
+
+T = TypeVar("T")
+
+
+def _bool(text: str) -> bool:
+    low = text.lower()
+    if low in ("1", "true", "yes", "y", "on"):
+        return True
+    if low in ("0", "false", "no", "n", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected a boolean (true/false), got {text!r}")
+
+
+def config_fields(cls) -> dict[str, dataclasses.Field]:
+    return {f.name: f for f in dataclasses.fields(cls)}
+
+
+def _parser_type(tp):
+    origin = typing.get_origin(tp)
+    if origin in (tuple, list):
+        (inner, *_) = typing.get_args(tp) or (str,)
+        return _parser_type(inner), "+"
+    if origin is typing.Union or str(origin) == "types.UnionType":
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _parser_type(args[0])
+    if tp is bool:
+        return _bool, None
+    if tp in (int, float, str):
+        return tp, None
+    return str, None
+
+
+def parse_config(cls: type[T], argv: Sequence[str] | None = None, *, presets: dict[str, dict[str, Any]] | None = None,
+                 description: str | None = None, quiet: bool = False) -> T:
+    """Build ``cls`` from the command line (``argv=None`` reads ``sys.argv``)."""
+    presets = presets or {}
+    hints = typing.get_type_hints(cls)
+    parser = argparse.ArgumentParser(description=description or cls.__doc__,
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--preset", choices=sorted(presets), default=None,
+                        help="named group of settings applied before the other flags")
+    for name, f in config_fields(cls).items():
+        conv, nargs = _parser_type(hints[name])
+        default = f.default if f.default is not dataclasses.MISSING else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        parser.add_argument(f"--{name.replace('_', '-')}", dest=name, type=conv, nargs=nargs, default=None,
+                            help=f"{f.metadata.get('help', '')} (default: {default})")
+    args = parser.parse_args(argv)
+    values: dict[str, Any] = {}
+    if args.preset:
+        unknown = set(presets[args.preset]) - set(config_fields(cls))
+        if unknown:
+            raise ValueError(f"Preset {args.preset!r} sets unknown fields {sorted(unknown)}.")
+        values.update(presets[args.preset])
+    for name in config_fields(cls):
+        v = getattr(args, name)
+        if v is not None:
+            values[name] = tuple(v) if isinstance(v, list) else v
+    config = cls(**values)
+    validate = getattr(config, "validate", None)
+    if validate is not None:
+        try:
+            validate()
+        except ValueError as err:
+            parser.error(str(err))
+    if not quiet:
+        print(f"{cls.__name__}" + (f" (preset {args.preset})" if args.preset else ""))
+        for k, v in dataclasses.asdict(config).items():
+            print(f"  {k:<24} {v}")
+    return config
+
+
+def save_config(config, path: str | Path) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(dataclasses.asdict(config), indent=2, default=str))

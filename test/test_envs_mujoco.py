@@ -26,7 +26,7 @@ from torchrl_oirl.envs.morphology import (  # noqa: E402
 from torchrl_oirl.envs.mujoco_base import STATE_SIGNATURE, RenderingUnavailableError  # noqa: E402
 
 RESTORABLE = ["Ant", "BigAnt", "AmputatedAnt", "HalfCheetah", "Walker2d", "AntMaze", "AntPush",
-              "BigAntMaze", "AmputatedAntPush"]
+              "BigAntMaze", "AmputatedAntPush", "dmc-cheetah-run", "dmc-walker-walk"]
 DENSITY = 5.0  # ant.xml's default geom density
 RADIUS = 0.08  # ant.xml's capsule radius
 
@@ -173,6 +173,9 @@ def test_maze_variants_use_the_morphology(ant_model):
         env = make_env(name)
         length = _capsule_length(env.model, "fourth_ankle_geom")
         assert length == pytest.approx(factor * _capsule_length(ant_model, "fourth_ankle_geom"))
+    # Every Ant body shares the observation layout, so a policy transfers.
+    for name in ("Ant", "BigAnt", "AmputatedAnt"):
+        assert make_env(name).observation_spec["observation"].shape[-1] == 105
     assert make_env("BigAntPush").healthy_z_range == (0.6, 2.0)
     assert make_env("AmputatedAntMaze").healthy_z_range == (0.3, 1.0)
 
@@ -416,8 +419,8 @@ def test_restore_errors_are_clear():
     with pytest.raises(TypeError, match="float64"):
         env.reset(bad, set_state=True)
     dmc = make_env("dmc-cheetah-run", num_envs=1)
-    with pytest.raises(NotImplementedError):
-        dmc.reset(dmc.reset(), set_state=True)
+    with pytest.raises(KeyError, match="sim_state"):
+        dmc.reset(dmc.reset().exclude("sim_state"), set_state=True)
 
 
 # ----------------------------------------------------------------------------
@@ -446,10 +449,10 @@ def test_check_env_specs(name):
     td = env.reset()
     assert td["observation"].dtype == torch.float32
     assert td["step_count"].dtype == torch.int64
-    if env._supports_set_state:
-        assert env.state_keys == ("sim_state", "step_count")
-        assert td["sim_state"].dtype == torch.float64
-        assert set(env.state_keys) <= set(env.state_spec.keys())
+    assert env._supports_set_state
+    assert tuple(env.state_keys) == ("sim_state", "step_count")
+    assert td["sim_state"].dtype == torch.float64
+    assert set(env.state_keys) <= set(env.state_spec.keys())
 
 
 def test_collector_auto_resets():
@@ -468,6 +471,15 @@ def test_collector_auto_resets():
     # Within an episode the counter increases by one; after done it restarts at 0.
     assert torch.all(nxt == counts + 1)
     assert torch.all(counts[:, 1:][done[:, :-1]] == 0)
+
+
+def test_collector_with_dmc_backend():
+    collector = Collector(make_env("dmc-walker-walk", num_envs=2, seed=0), policy=None,
+                          frames_per_batch=20, total_frames=40)
+    data = torch.cat(list(collector), dim=1)
+    collector.shutdown()
+    assert data["next", "observation"].shape == (2, 20, 24)
+    assert torch.all(data["next", "step_count"] == data["step_count"] + 1)
 
 
 def test_transformed_env_carries_state_keys():

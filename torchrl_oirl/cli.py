@@ -35,7 +35,7 @@ def _parser_type(tp):
     origin = typing.get_origin(tp)
     if origin in (tuple, list):
         (inner, *_) = typing.get_args(tp) or (str,)
-        return _parser_type(inner), "+"
+        return _parser_type(inner)[0], "+"
     if origin is typing.Union or str(origin) == "types.UnionType":
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         return _parser_type(args[0])

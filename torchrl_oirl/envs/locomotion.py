@@ -101,6 +101,10 @@ class AntEnv(MujocoBatchEnv):
         [13:27)  qvel       torso linear (3) and angular (3) velocity, 8 hinge speeds
         [27:105) clip(cfrc_ext[1:14], −1, 1) flattened, 13 bodies × (torque 3, force 3)
 
+    This is gymnasium's Ant-v5 observation element for element, except that the
+    contact forces are computed from the new state (``mj_forward`` then
+    ``mj_rnePostConstraint``), where gymnasium reads them from the last RK4 stage.
+
     Hinge order (qpos/qvel): hip_1, ankle_1, hip_2, ankle_2, hip_3, ankle_3,
     hip_4, ankle_4; action order (actuators): hip_4, ankle_4, hip_1, ankle_1,
     hip_2, ankle_2, hip_3, ankle_3.

@@ -103,7 +103,6 @@ class MujocoBatchEnv(EnvBase):
     clamps it to ``ctrlrange`` while the task's control cost sees it as given.
 
     Example:
-        >>> import mujoco
         >>> from torchrl_oirl.envs.locomotion import AntEnv
         >>> env = AntEnv(num_envs=4, seed=0)
         >>> env.rollout(3).batch_size

@@ -12,10 +12,12 @@ name                   env
                        ``AmputatedAntMaze``: same maze, other bodies and healthy ranges)
 ``AntPush``            :class:`~torchrl_oirl.envs.ant_maze.AntPushEnv` (and ``BigAntPush``,
                        ``AmputatedAntPush``)
-``dmc-cheetah-run``    :func:`~torchrl_oirl.envs.dmc.make_dmc_env` (not restorable)
-``dmc-walker-walk``    :func:`~torchrl_oirl.envs.dmc.make_dmc_env` (not restorable)
+``dmc-cheetah-run``    :func:`~torchrl_oirl.envs.dmc.make_dmc_env` (dm_control suite)
+``dmc-walker-walk``    :func:`~torchrl_oirl.envs.dmc.make_dmc_env` (dm_control suite)
 =====================  ==================================================================
 
+Every one of them is batched (``batch_size == [num_envs]``) and exactly restorable
+through ``"sim_state"``/``"step_count"`` (see :mod:`torchrl_oirl.envs.mujoco_base`).
 Registered defaults can be overridden, and other parameters of the env class
 passed, through ``make_env``; an unknown parameter raises a ``TypeError`` that
 names the accepted ones.
@@ -118,4 +120,4 @@ _register("Walker2d", partial(_build, Walker2dEnv, "Walker2d"),
           "gymnasium's Walker2d (v5 xml), r = v_x - 0.005|a|^2, ends if z<0.8, z>2 or |angle|>1")
 for _domain, _task in (("cheetah", "run"), ("walker", "walk")):
     _register(f"dmc-{_domain}-{_task}", partial(_build_dmc, _domain, _task),
-              f"dm_control suite {_domain}-{_task} via TorchRL's DMControlEnv (no exact restore)")
+              f"dm_control suite {_domain}-{_task} via TorchRL's DMControlEnv")

@@ -15,7 +15,7 @@ from torchrl_oirl.modules import make_option_actor_critic
 from torchrl_oirl.trainers import OnPolicyConfig
 
 __all__ = ["FamilyDefaults", "env_family", "family_defaults", "make_training_env", "build_policy",
-           "trainer_config", "git_commit"]
+           "trainer_config", "git_commit", "make_collector_fn"]
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,33 @@ def trainer_config(env_name: str, *, total_frames: int, seed: int, device: str =
                           minibatch_size=d.minibatch_size, lr=d.lr, seed=seed, device=device,
                           eval_every=eval_every, eval_episodes=eval_episodes, progress=progress,
                           checkpoint_every=checkpoint_every)
+
+
+def make_collector_fn(kind: str = "single", num_workers: int = 2):
+    """``collector_fn`` for :class:`OnPolicyTrainer`: ``"single"`` (one process, the default),
+    ``"multisync"`` (TorchRL ``MultiSyncCollector`` with ``num_workers`` worker processes) or
+    ``"ray"`` (TorchRL's ``RayCollector``, for several machines; needs ``pip install ray``)."""
+    from torchrl.collectors import Collector, MultiSyncCollector
+
+    if kind == "single":
+        return None
+    if num_workers < 1:
+        raise ValueError(f"num_workers must be >= 1, got {num_workers}.")
+    if kind == "multisync":
+        def fn(env_fn, policy, frames_per_batch, total_frames, device):
+            return MultiSyncCollector([env_fn] * num_workers, policy, frames_per_batch=frames_per_batch,
+                                      total_frames=total_frames, device=device)
+        return fn
+    if kind == "ray":
+        def fn(env_fn, policy, frames_per_batch, total_frames, device):
+            try:
+                from torchrl.collectors.distributed import RayCollector
+            except ImportError as err:  # pragma: no cover - depends on ray being installed
+                raise ImportError("collector='ray' needs Ray: pip install ray") from err
+            return RayCollector([env_fn] * num_workers, policy, frames_per_batch=frames_per_batch,
+                                total_frames=total_frames, num_collectors=num_workers)
+        return fn
+    raise ValueError(f"Unknown collector {kind!r}; choose 'single', 'multisync' or 'ray'.")
 
 
 def git_commit() -> str:

@@ -307,6 +307,9 @@ class OnPolicyTrainer:
                     metrics.update(hook(batch))
                 self.loss.compute_advantage(batch)
                 metrics.update(self.update(batch))
+                if not isinstance(collector, Collector):
+                    # worker processes hold their own copy of the policy
+                    collector.update_policy_weights_()
                 if cfg.eval_every and self.iteration % cfg.eval_every == 0:
                     last_eval = self.evaluate(eval_env)
                     metrics.update(last_eval)

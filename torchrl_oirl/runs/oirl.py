@@ -1,0 +1,132 @@
+"""One oIRL training run and its transfer evaluations, shared by all recipes."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+from torchrl.envs import TransformedEnv
+
+from torchrl_oirl.data import cached_demonstrations
+from torchrl_oirl.envs import make_env
+from torchrl_oirl.envs.learned_reward import LearnedRewardTransform
+from torchrl_oirl.envs.option_carry import make_option_env
+from torchrl_oirl.experts import expert_path, load_expert
+from torchrl_oirl.modules import ConvMLPEncoder, OptionAIRLDiscriminator
+from torchrl_oirl.objectives import OIRLLoss, PPOCLoss, RecursiveDiscriminatorLoss
+from torchrl_oirl.runs.common import (
+    build_policy,
+    env_family,
+    family_defaults,
+    make_collector_fn,
+    make_training_env,
+    trainer_config,
+)
+from torchrl_oirl.trainers import OnPolicyTrainer, evaluate_policy
+from torchrl_oirl.trainers.oirl_hook import DiscriminatorHook
+
+__all__ = ["expert_demonstrations", "make_discriminator", "train_oirl", "evaluate_on", "train_on_learned_reward",
+           "default_cache_dir"]
+
+
+def default_cache_dir() -> Path:
+    import os
+
+    return Path(os.environ.get("TORCHRL_OIRL_CACHE", Path.home() / ".cache" / "torchrl-oirl")) / "demos"
+
+
+def expert_demonstrations(env_name: str, expert: str, num_trajectories: int, seed: int, cache_dir: Path | None = None):
+    """Demonstrations of ``expert`` (a bundled name or a .pt path) on ``env_name``, cached on disk."""
+    env = make_training_env(env_name, 1, num_envs=min(num_trajectories, 10), seed=seed)
+    actor, meta = load_expert(expert, env, env_name=env_name)
+    path = expert_path(expert)
+    import hashlib
+
+    expert_id = hashlib.sha256(path.read_bytes()).hexdigest()[:10]
+    demos, demo_meta = cached_demonstrations(cache_dir or default_cache_dir(), env=env, env_name=env_name,
+                                             policy=actor, num_trajectories=num_trajectories, seed=seed,
+                                             expert_id=expert_id)
+    return demos, demo_meta, actor, meta
+
+
+def make_discriminator(env_name: str, env, num_options: int, actor, gamma: float = 0.99,
+                       state_only: bool = True) -> OptionAIRLDiscriminator:
+    """The paper's discriminator: MuJoCo 2×50 ReLU, MiniGrid 3×150 ReLU on the image encoder's features."""
+    keys = list(actor.keys.observation_keys)
+    if env_family(env_name) == "minigrid":
+        return OptionAIRLDiscriminator(None, num_options, gamma=gamma, num_cells=(150, 150, 150),
+                                       encoder_fn=lambda: ConvMLPEncoder(), observation_keys=keys,
+                                       state_only=state_only, action_dim=3, discrete_actions=True)
+    obs_dim = env.observation_spec[keys[0]].shape[-1]
+    action_spec = env.action_spec
+    discrete = not action_spec.dtype.is_floating_point
+    return OptionAIRLDiscriminator(obs_dim, num_options, gamma=gamma, normalizer=actor.observation_normalizer,
+                                   observation_keys=keys, state_only=state_only,
+                                   action_dim=(action_spec.space.n if discrete else action_spec.shape[-1]),
+                                   discrete_actions=discrete)
+
+
+def train_oirl(*, env_name: str, demos, num_options: int, depth: int, total_frames: int, seed: int, run_dir: str | Path,
+               device: str = "cpu", logger: str = "csv", lookahead_samples: int | None = None, disc_steps: int = 1,
+               deliberation_cost: float = 0.1, eval_episodes: int = 10, eval_every: int = 10, progress: bool = True,
+               collector: str = "single", num_workers: int = 2, num_envs: int | None = None,
+               hparams: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Train oIRL (AIRL when ``num_options == 1 and depth == 0``) from ``demos``; resumes from ``run_dir``."""
+    n_envs = num_envs or family_defaults(env_name).num_envs
+    env_fn = lambda: make_training_env(env_name, num_options, num_envs=n_envs)  # noqa: E731
+    eval_fn = lambda: make_training_env(env_name, num_options, num_envs=min(eval_episodes, 10))  # noqa: E731
+    env = env_fn()
+    actor, critic, arch = build_policy(env, num_options, env_name)
+    disc = make_discriminator(env_name, env, num_options, actor)
+    d_loss = RecursiveDiscriminatorLoss(
+        disc, actor, depth=depth, lookahead_samples=lookahead_samples,
+        lookahead_env_fn=(lambda n: make_env(env_name, num_envs=n)) if depth > 0 else None,
+    )
+    oirl = OIRLLoss(PPOCLoss(actor, critic, deliberation_cost=deliberation_cost), disc)
+    hook = DiscriminatorHook(d_loss, oirl, demos, steps=disc_steps)
+    trainer = OnPolicyTrainer(
+        env_fn=env_fn, eval_env_fn=eval_fn, actor=actor, critic=critic, loss=oirl,
+        config=trainer_config(env_name, total_frames=total_frames, seed=seed, device=device, eval_every=eval_every,
+                              eval_episodes=eval_episodes, progress=progress),
+        run_dir=run_dir, logger=logger, exp_name=Path(run_dir).name, batch_hooks=[hook],
+        collector_fn=make_collector_fn(collector, num_workers), hparams=hparams,
+    )
+    history = trainer.train()
+    return {"actor": actor, "critic": critic, "discriminator": disc, "trainer": trainer, "history": history,
+            "arch": arch}
+
+
+def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: bool = True) -> dict[str, float]:
+    """Direct policy transfer: run ``actor`` on ``env_name`` with its ground-truth reward."""
+    env = make_training_env(env_name, actor.num_options, num_envs=min(episodes, 10), seed=seed)
+    res = evaluate_policy(env, actor, episodes, deterministic=deterministic, return_options=True)
+    env.close()
+    return {"mean": float(res["returns"].mean()), "std": float(res["returns"].std(unbiased=False)),
+            "episodes": episodes, "option_trace": res["option_trace"].tolist()}
+
+
+def train_on_learned_reward(*, target_env: str, discriminator, option_selector, total_frames: int, seed: int,
+                            run_dir: str | Path, eval_episodes: int, progress: bool = True,
+                            logger: str = "csv") -> dict[str, float]:
+    """Reward transfer: a fresh PPO policy on ``target_env`` trained on Σ_ω π_Ω(ω|s) g_ω(s),
+    evaluated on the target's ground-truth reward."""
+    discriminator = discriminator.eval()
+    n_envs = family_defaults(target_env).num_envs
+
+    def env_fn():
+        base = make_env(target_env, num_envs=n_envs)
+        reward = LearnedRewardTransform(discriminator, option_selector,
+                                        mode="option_weighted" if option_selector is not None else "mean")
+        return make_option_env(TransformedEnv(base, reward), 1)
+
+    actor, critic, _ = build_policy(env_fn(), 1, target_env)
+    trainer = OnPolicyTrainer(
+        env_fn=env_fn, eval_env_fn=lambda: make_training_env(target_env, 1, num_envs=min(eval_episodes, 10)),
+        actor=actor, critic=critic, loss=PPOCLoss(actor, critic),
+        config=trainer_config(target_env, total_frames=total_frames, seed=seed, eval_every=0,
+                              eval_episodes=eval_episodes, progress=progress),
+        run_dir=run_dir, logger=logger, exp_name=Path(run_dir).name,
+    )
+    trainer.train()
+    res = evaluate_on(target_env, actor, eval_episodes, seed)
+    return {"mean": res["mean"], "std": res["std"], "episodes": eval_episodes}

@@ -1,0 +1,95 @@
+"""Result tables (the paper's layout), CSV/JSON writers and PNG plots for the recipes."""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Sequence
+
+__all__ = ["format_table", "write_table_csv", "plot_learning_curves", "plot_transfer_bars", "plot_option_usage",
+           "write_json"]
+
+
+def format_table(rows: dict[str, dict[str, str]], columns: Sequence[str], title: str = "") -> str:
+    """A plain-text table: one row per method, one column per target env."""
+    width = max([len(r) for r in rows] + [8])
+    colw = [max(len(c), 14) for c in columns]
+    lines = [title] if title else []
+    lines.append(" " * width + " | " + " | ".join(c.rjust(w) for c, w in zip(columns, colw)))
+    lines.append("-" * (width + 3 + sum(colw) + 3 * (len(colw) - 1)))
+    for name, cells in rows.items():
+        lines.append(name.ljust(width) + " | " + " | ".join(str(cells.get(c, "")).rjust(w) for c, w in zip(columns, colw)))
+    return "\n".join(lines)
+
+
+def write_table_csv(path: str | Path, rows: dict[str, dict[str, str]], columns: Sequence[str]) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["method", *columns])
+        for name, cells in rows.items():
+            w.writerow([name, *(cells.get(c, "") for c in columns)])
+
+
+def write_json(path: str | Path, obj) -> None:
+    Path(path).write_text(json.dumps(obj, indent=2, default=str))
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_learning_curves(path: str | Path, curves: dict[str, list[tuple[float, float]]], ylabel: str, title: str) -> None:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, pts in curves.items():
+        if pts:
+            xs, ys = zip(*pts)
+            ax.plot(xs, ys, label=name)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_transfer_bars(path: str | Path, values: dict[str, dict[str, tuple[float, float]]], title: str) -> None:
+    """``values[method][target] = (mean, std)``."""
+    plt = _plt()
+    methods = list(values)
+    targets = sorted({t for v in values.values() for t in v})
+    fig, ax = plt.subplots(figsize=(6, 4))
+    width = 0.8 / max(len(methods), 1)
+    for i, m in enumerate(methods):
+        means = [values[m].get(t, (0.0, 0.0))[0] for t in targets]
+        stds = [values[m].get(t, (0.0, 0.0))[1] for t in targets]
+        ax.bar([j + i * width for j in range(len(targets))], means, width, yerr=stds, label=m, capsize=3)
+    ax.set_xticks([j + width * (len(methods) - 1) / 2 for j in range(len(targets))])
+    ax.set_xticklabels(targets)
+    ax.set_ylabel("mean return (direct policy transfer)")
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_option_usage(path: str | Path, traces: dict[str, list[int]], title: str) -> None:
+    plt = _plt()
+    fig, axes = plt.subplots(len(traces), 1, figsize=(7, 1.3 * len(traces) + 0.6), squeeze=False)
+    for ax, (name, trace) in zip(axes[:, 0], traces.items()):
+        ax.plot(trace, drawstyle="steps-post")
+        ax.set_ylabel(name, rotation=0, ha="right")
+        ax.set_yticks(sorted(set(trace)) or [0])
+    axes[-1, 0].set_xlabel("step in episode")
+    axes[0, 0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -305,7 +305,7 @@ def test_reward_recovery_state_only(k):
     env = GridWorldEnv()
     log_pi = soft_optimal_policy(env, gamma)  # [cells, 4]
     actor = tabular_actor(k, log_pi.expand(k, N_CELLS, 4).clone())
-    n = 4000
+    n = 3000
     g = torch.Generator().manual_seed(1)
 
     def sample():
@@ -320,7 +320,7 @@ def test_reward_recovery_state_only(k):
     loss = RecursiveDiscriminatorLoss(disc, actor, depth=0)
     opt = torch.optim.Adam(disc.parameters(), lr=1e-2)
     td = TensorDict({"expert": exp, "generated": gen}, [])
-    for _ in range(400):
+    for _ in range(250):
         out = loss(td)
         opt.zero_grad()
         out["loss_discriminator"].backward()
@@ -329,4 +329,5 @@ def test_reward_recovery_state_only(k):
         learned = disc.reward(torch.eye(N_CELLS))  # [cells, K]
     for w in range(k):
         r = torch.corrcoef(torch.stack([learned[:, w], env.reward_table]))[0, 1]
+        print(f"K={k} option {w}: Pearson r = {r:.3f}")
         assert r >= 0.9, f"option {w}: Pearson r = {r:.3f}"

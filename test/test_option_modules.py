@@ -211,3 +211,45 @@ def test_custom_keys():
     assert {"opt", "prev", "alp"} <= set(td.keys())
     assert "option" not in td.keys()
     assert (td["prev"][1:] == td["opt"][:-1]).all()
+
+
+def test_collector_batches_match_specs_minigrid_and_batched_env():
+    from torchrl_oirl.envs import make_env
+
+    env = make_option_env(make_env("LavaCrossing-M", num_envs=4, seed=0), 3)
+    actor, _ = make_option_actor_critic(env, 3)
+    assert list(actor.keys.observation_keys) == ["image", "direction"]
+    col = Collector(env, actor, frames_per_batch=64, total_frames=64)
+    batch = next(iter(col))
+    col.shutdown()
+    assert batch.shape == (4, 16)
+    spec = actor.output_spec(env.action_spec_unbatched)
+    for key in spec.keys():
+        leaf = spec[key]
+        assert leaf.expand(*batch.shape, *leaf.shape).is_in(batch[key]), key
+    for key, leaf in env.observation_spec_unbatched.items(True, True):
+        assert leaf.expand(*batch.shape, *leaf.shape).is_in(batch["next", key]), key
+    log_ratio = actor.log_prob(batch) - batch["action_log_prob"]
+    assert log_ratio.abs().max() < 1e-5
+
+
+def test_learned_reward_transform_replaces_reward():
+    from torchrl.envs import TransformedEnv
+    from torchrl.envs.utils import check_env_specs
+
+    from torchrl_oirl.envs import make_env
+    from torchrl_oirl.envs.learned_reward import LearnedRewardTransform
+    from torchrl_oirl.modules import OptionAIRLDiscriminator
+
+    disc = OptionAIRLDiscriminator(16, num_options=2)
+    selector = OptionSelector(MLPEncoder(16), 2)
+    env = TransformedEnv(make_env("GridWorld", num_envs=3, seed=0), LearnedRewardTransform(disc, selector))
+    check_env_specs(env)
+    td = env.rollout(5)
+    obs = td["observation"]
+    expected = (selector.logits(obs).softmax(-1) * disc.reward(obs)).sum(-1)
+    torch.testing.assert_close(td["next", "reward"].squeeze(-1), expected.detach())
+    base = make_env("GridWorld")
+    assert torch.equal(td["next", "env_reward"].squeeze(-1), base.reward_table[td["sim_state"].squeeze(-1)])
+    with pytest.raises(ValueError, match="option_selector"):
+        LearnedRewardTransform(disc)

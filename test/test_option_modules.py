@@ -162,18 +162,22 @@ class _Stack(torch.nn.Module):
         return self.enc(*x)
 
 
-def test_collector_batches_match_specs_mujoco():
-    env = make_option_env(GymEnv("HalfCheetah-v5"), 2)
-    actor, critic = make_option_actor_critic(env, 2)
-    col = Collector(env, actor, frames_per_batch=64, total_frames=64)
-    batch = next(iter(col))
-    col.shutdown()
+def _assert_batch_matches_specs(batch, env, actor):
     spec = actor.output_spec(env.action_spec_unbatched)
     for key in spec.keys():
         leaf = spec[key]
         assert leaf.expand(*batch.shape, *leaf.shape).is_in(batch[key]), key
     for key, leaf in env.observation_spec_unbatched.items(True, True):
         assert leaf.expand(*batch.shape, *leaf.shape).is_in(batch["next", key]), key
+
+
+def test_collector_batches_match_specs_mujoco():
+    env = make_option_env(GymEnv("HalfCheetah-v5"), 2)
+    actor, critic = make_option_actor_critic(env, 2)
+    col = Collector(env, actor, frames_per_batch=64, total_frames=64)
+    batch = next(iter(col))
+    col.shutdown()
+    _assert_batch_matches_specs(batch, env, actor)
     assert batch["action"].shape == (64, 6)
 
 
@@ -223,12 +227,7 @@ def test_collector_batches_match_specs_minigrid_and_batched_env():
     batch = next(iter(col))
     col.shutdown()
     assert batch.shape == (4, 16)
-    spec = actor.output_spec(env.action_spec_unbatched)
-    for key in spec.keys():
-        leaf = spec[key]
-        assert leaf.expand(*batch.shape, *leaf.shape).is_in(batch[key]), key
-    for key, leaf in env.observation_spec_unbatched.items(True, True):
-        assert leaf.expand(*batch.shape, *leaf.shape).is_in(batch["next", key]), key
+    _assert_batch_matches_specs(batch, env, actor)
     log_ratio = actor.log_prob(batch) - batch["action_log_prob"]
     assert log_ratio.abs().max() < 1e-5
 

@@ -94,3 +94,18 @@ def test_wandb_offline_writes_run_dir(tmp_path, monkeypatch):
     tr.logger.experiment.finish()
     runs = list((tmp_path / "wandb").glob("offline-run-*"))
     assert runs, list(tmp_path.rglob("*"))[:20]
+
+
+def test_multisync_collector_scale_out(tmp_path):
+    from torchrl_oirl.runs.common import make_collector_fn
+
+    env_fn = lambda: make_option_env(GymEnv("Pendulum-v1"), 2)  # noqa: E731
+    actor, critic = make_option_actor_critic(env_fn(), 2)
+    config = OnPolicyConfig(total_frames=256, frames_per_batch=128, epochs=1, minibatch_size=128,
+                            eval_every=0, eval_episodes=1, checkpoint_every=1, progress=False)
+    tr = OnPolicyTrainer(env_fn=env_fn, actor=actor, critic=critic, loss=PPOCLoss(actor, critic), config=config,
+                         run_dir=tmp_path, logger="none", collector_fn=make_collector_fn("multisync", 2))
+    tr.train()
+    assert tr.frames == 256
+    with pytest.raises(ValueError, match="Unknown collector"):
+        make_collector_fn("bogus")

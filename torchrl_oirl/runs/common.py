@@ -86,8 +86,13 @@ def make_collector_fn(kind: str = "single", num_workers: int = 2):
         raise ValueError(f"num_workers must be >= 1, got {num_workers}.")
     if kind == "multisync":
         def fn(env_fn, policy, frames_per_batch, total_frames, device):
+            from torchrl.weight_update import SharedMemWeightSyncScheme
+
+            # atomic: workers act with a private copy refreshed by update_policy_weights_()
+            # after each optimisation phase, never with half-updated weights
             return MultiSyncCollector([env_fn] * num_workers, policy, frames_per_batch=frames_per_batch,
-                                      total_frames=total_frames, device=device)
+                                      total_frames=total_frames, device=device,
+                                      weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)})
         return fn
     if kind == "ray":
         def fn(env_fn, policy, frames_per_batch, total_frames, device):

@@ -1,0 +1,108 @@
+"""oIRL on Ant-Maze and Ant-Push, direct policy transfer to BigAnt and Amputated Ant (the paper's Table 3).
+
+    python recipes/train_expert.py --env AntMaze --total-frames 20000000 --export experts/AntMaze.pt
+    python recipes/train_expert.py --env AntPush --total-frames 20000000 --export experts/AntPush.pt
+    python recipes/oirl_ant_hierarchical.py --expert experts/AntMaze.pt experts/AntPush.pt
+    python recipes/oirl_ant_hierarchical.py --preset paper --expert experts/AntMaze.pt experts/AntPush.pt
+
+No expert is bundled for these tasks (the paper trains them for 20M steps): train them with
+``recipes/train_expert.py`` and pass one ``--expert`` per task, in the order of ``--tasks``.
+For each task: demonstrations (cached) → for each number of options K (1 = AIRL, 2, 4) train
+oIRL on the task with the normal Ant → run each policy on the same task with each target body
+(``BigAntMaze``, ``AmputatedAntMaze``, ...) → the table (``results.json``,
+``transfer_table.{txt,csv}``, PNG plots) under ``--run-dir``. Rerunning resumes.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import torch
+
+from torchrl_oirl.cli import parse_config, save_config
+from torchrl_oirl.runs.transfer import (
+    MissingExpertError,
+    resolve_experts,
+    run_transfer_task,
+    sweep_run_dir,
+    validate_training_fields,
+    write_transfer_report,
+)
+
+TASKS = ("AntMaze", "AntPush")
+BODIES = ("Big", "Amputated")
+
+
+@dataclass
+class OIRLAntHierarchicalConfig:
+    """oIRL on the hierarchical Ant tasks with the normal body, direct policy transfer to other bodies."""
+
+    tasks: tuple[str, ...] = field(default=TASKS, metadata={"help": f"source tasks (normal Ant), from {list(TASKS)}"})
+    bodies: tuple[str, ...] = field(default=BODIES, metadata={
+        "help": f"target bodies, from {list(BODIES)}: each task is evaluated as <body><task>"})
+    options: tuple[int, ...] = field(default=(1, 2, 4), metadata={"help": "numbers of options (1 = AIRL)"})
+    depth: int = field(default=1, metadata={"help": "recursion depth of the discriminator loss (0 = AIRL per option)"})
+    total_frames: int = field(default=61_440, metadata={"help": "environment steps per training run"})
+    expert: tuple[str, ...] = field(default=(), metadata={
+        "help": "one expert .pt per task, in the order of --tasks (none is bundled: see recipes/train_expert.py)"})
+    num_demos: int = field(default=50, metadata={"help": "expert trajectories (paper: 50)"})
+    eval_episodes: int = field(default=10, metadata={"help": "episodes per transfer evaluation (paper: 100)"})
+    lookahead_samples: int = field(default=512, metadata={"help": "transitions expanded by the lookahead (0 = all)"})
+    disc_steps: int = field(default=1, metadata={"help": "discriminator updates per batch"})
+    deliberation_cost: float = field(default=0.1, metadata={"help": "PPOC deliberation cost ξ"})
+    ground_truth_frames: int = field(default=0, metadata={
+        "help": "if > 0: the ground-truth row, PPO trained this many steps on each target's own reward"})
+    reward_transfer_frames: int = field(default=0, metadata={"help": "if > 0: also retrain PPO on the learned reward"})
+    seed: int = field(default=0, metadata={"help": "seed"})
+    device: str = field(default="cpu", metadata={"help": "device of the networks"})
+    logger: str = field(default="csv", metadata={"help": "csv | wandb | none"})
+    collector: str = field(default="single", metadata={"help": "single | multisync | ray"})
+    num_workers: int = field(default=2, metadata={"help": "collector workers for multisync/ray"})
+    run_dir: str = field(default="runs/oirl_ant_hierarchical",
+                         metadata={"help": "where runs, checkpoints and results go"})
+    threads: int = field(default=1, metadata={"help": "torch threads"})
+    progress: bool = field(default=True, metadata={"help": "progress bars"})
+
+    def validate(self) -> None:
+        validate_training_fields(self)
+        if not self.tasks or any(t not in TASKS for t in self.tasks):
+            raise ValueError(f"tasks must be among {list(TASKS)}, got {self.tasks}")
+        if not self.bodies or any(b not in BODIES for b in self.bodies):
+            raise ValueError(f"bodies must be among {list(BODIES)}, got {self.bodies}")
+        if self.expert and len(self.expert) != len(self.tasks):
+            raise ValueError(f"give one --expert per task ({len(self.tasks)}), got {len(self.expert)}")
+
+
+PRESETS = {
+    # the paper: 500 iterations of 2048 steps, 100 evaluation episodes, the full recursive loss
+    "paper": {"total_frames": 1_024_000, "eval_episodes": 100, "lookahead_samples": 0},
+    # seconds: for tests and CI
+    "smoke": {"total_frames": 2048, "num_demos": 2, "eval_episodes": 2, "lookahead_samples": 64, "options": (1, 2)},
+}
+
+
+def run(cfg: OIRLAntHierarchicalConfig) -> dict:
+    torch.set_num_threads(cfg.threads)
+    t0 = time.time()
+    root = sweep_run_dir(cfg.run_dir)
+    experts = resolve_experts(list(cfg.tasks), cfg.expert)
+    save_config(cfg, root / "config.json")
+    results = [run_transfer_task(cfg, source_env=task, targets=[f"{body}{task}" for body in cfg.bodies],
+                                 expert=expert, root=root / task)
+               for task, expert in zip(cfg.tasks, experts)]
+    columns = [f"{body}{task}" for task in cfg.tasks for body in cfg.bodies]
+    title = (f"Mean return (goal reached = 1) over {cfg.eval_episodes} episodes, direct policy transfer "
+             f"({cfg.total_frames} training steps, depth {cfg.depth}, seed {cfg.seed})")
+    return write_transfer_report(root, cfg, results, columns=columns, title=title, digits=2, t0=t0)
+
+
+def main(argv=None) -> dict:
+    cfg = parse_config(OIRLAntHierarchicalConfig, argv, presets=PRESETS)
+    try:
+        return run(cfg)
+    except MissingExpertError as err:
+        raise SystemExit(f"error: {err}") from None
+
+
+if __name__ == "__main__":
+    main()

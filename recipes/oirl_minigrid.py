@@ -1,0 +1,109 @@
+"""oIRL on the MiniGrid mazes, evaluated by direct policy transfer (the paper's Table 2).
+
+    python recipes/oirl_minigrid.py                  # bundled experts, small budget
+    python recipes/oirl_minigrid.py --preset paper   # the paper's scale
+    python recipes/oirl_minigrid.py --tasks LavaCrossing --options 4 --deliberation-cost 0.05
+
+Tasks: ``LavaCrossing`` (train on LavaCrossing-M, the opening in the middle → transfer to
+LavaCrossing-R, the opening on the right) and ``FlowerMaze`` (train on FlowerMaze-R, the
+right petal blocked → transfer to FlowerMaze-T, the top one blocked). For each task:
+demonstrations of the bundled expert (cached) → for each number of options K (1 = AIRL, 2, 4)
+train oIRL → run each policy on the target maze → the table (``results.json``,
+``transfer_table.{txt,csv}``, PNG plots) under ``--run-dir``. Rerunning the same command
+resumes interrupted trainings from their checkpoints.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import torch
+
+from torchrl_oirl.cli import parse_config, save_config
+from torchrl_oirl.runs.transfer import (
+    MissingExpertError,
+    resolve_experts,
+    run_transfer_task,
+    sweep_run_dir,
+    validate_training_fields,
+    write_transfer_report,
+)
+
+TASKS = {
+    "LavaCrossing": ("LavaCrossing-M", "LavaCrossing-R"),
+    "FlowerMaze": ("FlowerMaze-R", "FlowerMaze-T"),
+}
+"""task → (source maze the expert and the learner train on, target maze)."""
+
+
+@dataclass
+class OIRLMiniGridConfig:
+    """oIRL on the MiniGrid training mazes, direct policy transfer to the changed mazes."""
+
+    tasks: tuple[str, ...] = field(default=("LavaCrossing", "FlowerMaze"),
+                                   metadata={"help": f"transfer tasks, from {sorted(TASKS)}"})
+    options: tuple[int, ...] = field(default=(1, 2, 4), metadata={"help": "numbers of options (1 = AIRL)"})
+    depth: int = field(default=1, metadata={"help": "recursion depth of the discriminator loss (0 = AIRL per option)"})
+    total_frames: int = field(default=100_352, metadata={"help": "environment steps per training run"})
+    expert: tuple[str, ...] = field(default=(), metadata={
+        "help": "one bundled expert name or .pt path per task (default: the bundled expert of each source maze)"})
+    num_demos: int = field(default=50, metadata={"help": "expert trajectories (paper: 50)"})
+    eval_episodes: int = field(default=10, metadata={"help": "episodes per transfer evaluation (paper: 10)"})
+    lookahead_samples: int = field(default=512, metadata={"help": "transitions expanded by the lookahead (0 = all)"})
+    disc_steps: int = field(default=1, metadata={"help": "discriminator updates per batch"})
+    deliberation_cost: float = field(default=0.1, metadata={"help": "PPOC deliberation cost ξ"})
+    ground_truth_frames: int = field(default=0, metadata={
+        "help": "if > 0: the ground-truth row, PPO trained this many steps on each target maze's own reward"})
+    reward_transfer_frames: int = field(default=0, metadata={"help": "if > 0: also retrain PPO on the learned reward"})
+    seed: int = field(default=0, metadata={"help": "seed"})
+    device: str = field(default="cpu", metadata={"help": "device of the networks"})
+    logger: str = field(default="csv", metadata={"help": "csv | wandb | none"})
+    collector: str = field(default="single", metadata={"help": "single | multisync | ray"})
+    num_workers: int = field(default=2, metadata={"help": "collector workers for multisync/ray"})
+    run_dir: str = field(default="runs/oirl_minigrid", metadata={"help": "where runs, checkpoints and results go"})
+    threads: int = field(default=1, metadata={"help": "torch threads"})
+    progress: bool = field(default=True, metadata={"help": "progress bars"})
+
+    def validate(self) -> None:
+        validate_training_fields(self)
+        unknown = [t for t in self.tasks if t not in TASKS]
+        if not self.tasks or unknown:
+            raise ValueError(f"tasks must be among {sorted(TASKS)}, got {self.tasks}")
+        if self.expert and len(self.expert) != len(self.tasks):
+            raise ValueError(f"give one --expert per task ({len(self.tasks)}), got {len(self.expert)}")
+
+
+PRESETS = {
+    # the paper: 500 iterations of 2048 steps, 10 evaluation runs, the full recursive loss, PPO ground truth
+    "paper": {"total_frames": 1_024_000, "eval_episodes": 10, "lookahead_samples": 0, "ground_truth_frames": 1_024_000},
+    # seconds: for tests and CI
+    "smoke": {"total_frames": 2048, "num_demos": 2, "eval_episodes": 2, "lookahead_samples": 64, "options": (1, 2)},
+}
+
+
+def run(cfg: OIRLMiniGridConfig) -> dict:
+    torch.set_num_threads(cfg.threads)
+    t0 = time.time()
+    root = sweep_run_dir(cfg.run_dir)
+    sources = [TASKS[t][0] for t in cfg.tasks]
+    experts = resolve_experts(sources, cfg.expert)
+    save_config(cfg, root / "config.json")
+    results = [run_transfer_task(cfg, source_env=TASKS[task][0], targets=[TASKS[task][1]], expert=expert,
+                                 root=root / task)
+               for task, expert in zip(cfg.tasks, experts)]
+    columns = [TASKS[t][1] for t in cfg.tasks]
+    title = (f"Mean return over {cfg.eval_episodes} episodes, direct policy transfer "
+             f"({cfg.total_frames} training steps, depth {cfg.depth}, seed {cfg.seed})")
+    return write_transfer_report(root, cfg, results, columns=columns, title=title, digits=2, t0=t0)
+
+
+def main(argv=None) -> dict:
+    cfg = parse_config(OIRLMiniGridConfig, argv, presets=PRESETS)
+    try:
+        return run(cfg)
+    except MissingExpertError as err:
+        raise SystemExit(f"error: {err}") from None
+
+
+if __name__ == "__main__":
+    main()

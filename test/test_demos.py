@@ -82,7 +82,7 @@ def test_round_trip(saved, setup):
     assert meta["version"] == torchrl_oirl.__version__ and meta["seed"] == 0
     assert meta["expert_return_mean"] == pytest.approx(stats["expert_return_mean"])
     assert meta["specs"]["observation"]["observation"] == {"shape": [16], "dtype": "torch.float32"}
-    assert meta["specs"]["action"] == {"shape": [], "dtype": "torch.int64"}
+    assert meta["specs"]["action"] == {"shape": [], "dtype": "torch.int64", "n": 4}
     # without an env to check against, loading works too
     td2, _ = load_demonstrations(saved)
     assert torch.equal(td2["action"], data["action"])
@@ -121,8 +121,6 @@ def test_mismatched_action_spec(saved, setup):
         _load(saved, setup)
 
 
-@pytest.mark.xfail(strict=True, reason="bug in data/demos.py: _spec_record keeps only shape/dtype of the action "
-                                       "spec, so a demo with 4 discrete actions loads into a 3-action env")
 def test_mismatched_number_of_discrete_actions(saved, setup):
     from torchrl.data import Categorical
 
@@ -175,9 +173,6 @@ def test_unsupported_format(saved, setup):
         _load(saved, setup)
 
 
-@pytest.mark.xfail(strict=True, reason="bug in data/demos.py: metadata that is valid JSON but lacks a field, "
-                                       "is not an object or has a num_transitions that disagrees with the tensor "
-                                       "shapes raises KeyError/AttributeError/RuntimeError, not DemoError")
 @pytest.mark.parametrize("edit", ["drop_tensors", "drop_specs", "not_an_object", "wrong_num_transitions"])
 def test_incomplete_metadata(saved, setup, edit):
     meta_path = saved / "demo_meta.json"

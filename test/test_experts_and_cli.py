@@ -193,8 +193,6 @@ class _NewUnion:
     limit: int | None = None
 
 
-@pytest.mark.xfail(strict=True, reason="bug in cli.py: _parser_type compares str(origin) to 'types.UnionType', "
-                                       "but str() gives \"<class 'types.UnionType'>\": `int | None` parses as str")
 def test_cli_pep604_optional():
     assert parse_config(_NewUnion, ["--limit", "5"], quiet=True).limit == 5
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import types
 import typing
 from pathlib import Path
 from typing import Any, Sequence, TypeVar
@@ -36,7 +37,7 @@ def _parser_type(tp):
     if origin in (tuple, list):
         (inner, *_) = typing.get_args(tp) or (str,)
         return _parser_type(inner)[0], "+"
-    if origin is typing.Union or str(origin) == "types.UnionType":
+    if origin is typing.Union or origin is types.UnionType:
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         return _parser_type(args[0])
     if tp is bool:
@@ -59,7 +60,8 @@ def parse_config(cls: type[T], argv: Sequence[str] | None = None, *, presets: di
         conv, nargs = _parser_type(hints[name])
         default = f.default if f.default is not dataclasses.MISSING else (
             f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
-        parser.add_argument(f"--{name.replace('_', '-')}", dest=name, type=conv, nargs=nargs, default=None,
+        flags = [f"--{name.replace('_', '-')}"] + ([f"--{name}"] if "_" in name else [])
+        parser.add_argument(*flags, dest=name, type=conv, nargs=nargs, default=None,
                             help=f"{f.metadata.get('help', '')} (default: {default})")
     args = parser.parse_args(argv)
     values: dict[str, Any] = {}

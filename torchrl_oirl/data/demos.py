@@ -43,7 +43,13 @@ def _spec_record(env: EnvBase) -> dict[str, Any]:
         name = key if isinstance(key, str) else "/".join(key)
         obs[name] = {"shape": list(leaf.shape), "dtype": str(leaf.dtype)}
     act = env.action_spec_unbatched
-    return {"observation": obs, "action": {"shape": list(act.shape), "dtype": str(act.dtype)}}
+    action = {"shape": list(act.shape), "dtype": str(act.dtype)}
+    if act.dtype.is_floating_point:
+        action["low"] = act.space.low.reshape(-1).tolist()
+        action["high"] = act.space.high.reshape(-1).tolist()
+    else:
+        action["n"] = int(act.space.n)
+    return {"observation": obs, "action": action}
 
 
 @torch.no_grad()
@@ -122,6 +128,13 @@ def save_demonstrations(path: str | os.PathLike, data: TensorDictBase, *, env: E
         del mm
         tensors[name] = {"file": rel, "dtype": str(value.dtype), "shape": list(value.shape),
                          "sha256": _sha256(tmp / rel)}
+    reserved = {"format", "version", "env", "env_params", "specs", "num_transitions", "tensors"}
+    info = dict(info or {})
+    if info.get("num_transitions") == int(data.shape[0]):
+        info.pop("num_transitions")  # collect_demonstrations' statistics repeat it; they agree
+    clash = reserved & set(info)
+    if clash:
+        raise ValueError(f"info may not overwrite the reserved metadata fields {sorted(clash)}.")
     meta = {
         "format": DEMO_FORMAT,
         "version": torchrl_oirl.__version__,
@@ -130,7 +143,7 @@ def save_demonstrations(path: str | os.PathLike, data: TensorDictBase, *, env: E
         "specs": _spec_record(env),
         "num_transitions": int(data.shape[0]),
         "tensors": tensors,
-        **(info or {}),
+        **info,
     }
     (tmp / "demo_meta.json").write_text(json.dumps(meta, indent=2, default=str))
     if path.exists():
@@ -154,14 +167,21 @@ def load_demonstrations(path: str | os.PathLike, *, env: EnvBase | None = None, 
         meta = json.loads(meta_path.read_text())
     except json.JSONDecodeError as err:
         raise DemoError(f"{meta_path} is corrupt: {err}") from err
+    if not isinstance(meta, dict):
+        raise DemoError(f"{meta_path} is corrupt: expected a JSON object, got {type(meta).__name__}.")
     if meta.get("format") != DEMO_FORMAT:
         raise DemoError(f"{path}: unsupported demo format {meta.get('format')!r} (expected {DEMO_FORMAT}).")
+    missing = [k for k in ("env", "env_params", "specs", "num_transitions", "tensors") if k not in meta]
+    if missing or not isinstance(meta.get("tensors"), dict) or not isinstance(meta.get("specs"), dict):
+        raise DemoError(f"{meta_path} is corrupt: missing or malformed fields {missing or ['tensors/specs']}.")
     if env_name is not None and meta["env"] != env_name:
         raise DemoError(f"Demonstrations in {path} were recorded on {meta['env']!r}, but training is on {env_name!r}.")
     if env_params is not None and meta["env_params"] != json.loads(json.dumps(env_params, default=str)):
         raise DemoError(f"Demonstrations in {path} used env parameters {meta['env_params']}, training uses {env_params}.")
     if env is not None:
         want = _spec_record(env)
+        if not isinstance(meta["specs"].get("observation"), dict) or "action" not in meta["specs"]:
+            raise DemoError(f"{meta_path} is corrupt: malformed 'specs'.")
         for name, rec in meta["specs"]["observation"].items():
             if name in want["observation"] and want["observation"][name] != rec:
                 raise DemoError(
@@ -184,6 +204,8 @@ def load_demonstrations(path: str | os.PathLike, *, env: EnvBase | None = None, 
             raise DemoError(f"{path}: tensor file {rec['file']} is missing or truncated.")
         if verify and _sha256(file) != rec["sha256"]:
             raise DemoError(f"{path}: tensor file {rec['file']} is corrupt (checksum mismatch).")
+        if not rec["shape"] or rec["shape"][0] != n:
+            raise DemoError(f"{path}: tensor {name!r} has shape {rec['shape']}, but the file holds {n} transitions.")
         out[tuple(name.split("/")) if "/" in name else name] = MemoryMappedTensor.from_filename(
             str(file), dtype=dtype, shape=torch.Size(rec["shape"]))
     td = TensorDict({}, batch_size=[n])
@@ -202,7 +224,9 @@ def cached_demonstrations(cache_dir: str | os.PathLike, *, env: EnvBase, env_nam
         except DemoError:
             shutil.rmtree(path)  # a broken cache entry is regenerated, never used
     env.set_seed(seed)
-    data, stats = collect_demonstrations(env, policy, num_trajectories)
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)  # the expert's own sampling is seeded too: the cache key names the seed
+        data, stats = collect_demonstrations(env, policy, num_trajectories)
     save_demonstrations(path, data, env=env, env_name=env_name, env_params=env_params,
                         info={**stats, "seed": seed, "expert": expert_id})
     return load_demonstrations(path, env=env, env_name=env_name, env_params=env_params)

@@ -5,7 +5,6 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from torchrl.envs import TransformedEnv
 
 from torchrl_oirl.data import cached_demonstrations
 from torchrl_oirl.envs import make_env
@@ -117,7 +116,9 @@ def train_on_learned_reward(*, target_env: str, discriminator, option_selector, 
         base = make_env(target_env, num_envs=n_envs)
         reward = LearnedRewardTransform(discriminator, option_selector,
                                         mode="option_weighted" if option_selector is not None else "mean")
-        return make_option_env(TransformedEnv(base, reward), 1)
+        env = make_option_env(base, 1)
+        env.insert_transform(0, reward)  # learned reward first, so RewardSum sums it (no nested envs)
+        return env
 
     actor, critic, _ = build_policy(env_fn(), 1, target_env)
     trainer = OnPolicyTrainer(

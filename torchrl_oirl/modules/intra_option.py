@@ -6,6 +6,7 @@ build the distribution of a *given* option with :meth:`dist`, so stored
 """
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import torch
@@ -13,6 +14,8 @@ from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
 from torch import distributions as D
 from torch import nn
+from torch.distributions.utils import _standard_normal
+from torch.nn.functional import softplus
 from torchrl.modules import IndependentNormal, TanhNormal
 
 from torchrl_oirl.modules.option_heads import OptionHeadNetwork, _as_keys, check_num_options
@@ -31,6 +34,63 @@ def gather_option(x: torch.Tensor, option: torch.Tensor, option_dim: int) -> tor
     return x.gather(option_dim, index).squeeze(option_dim)
 
 
+def _select_option(x: torch.Tensor, option: torch.Tensor, option_dim: int, num_options: int) -> torch.Tensor:
+    """:func:`gather_option`, with the single-option case as a plain view (same values and gradients)."""
+    if num_options == 1:
+        return x.select(option_dim, 0)
+    return gather_option(x, option, option_dim)
+
+
+def _select_pair(loc: torch.Tensor, scale: torch.Tensor, option: torch.Tensor, num_options: int):
+    """``(_select_option(loc, ...), _select_option(scale, ...))`` along dim −2 with one shared index."""
+    if num_options == 1:
+        return loc.select(-2, 0), scale.select(-2, 0)
+    if loc.shape != scale.shape or option.dim() != loc.dim() - 2:
+        return gather_option(loc, option, -2), gather_option(scale, option, -2)
+    shape = list(loc.shape)
+    shape[-2] = 1
+    index = option.long().unsqueeze(-1).unsqueeze(-1).expand(shape)
+    return loc.gather(-2, index).squeeze(-2), scale.gather(-2, index).squeeze(-2)
+
+
+# ----------------------------------------------------------------------------- fast Gaussian scoring
+# The hot paths (acting, PPO re-scoring, entropy) compute the Normal / TanhNormal quantities with
+# the very tensor operations torch.distributions and TorchRL's TanhNormal execute (so the values are
+# the same), without building distribution objects (TanhNormal's constructor, its transforms and
+# their custom autograd functions cost more than the arithmetic on minibatches of 64).
+_LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
+_LOG_2 = math.log(2.0)
+
+
+def _normal_log_prob(x: torch.Tensor, loc: torch.Tensor, scale: torch.Tensor,
+                     two_var: torch.Tensor | None = None, log_scale: torch.Tensor | None = None) -> torch.Tensor:
+    """``torch.distributions.Normal(loc, scale).log_prob(x)``, operation for operation
+    (``two_var = 2 * scale**2`` and ``log_scale = scale.log()`` may be passed in to share them)."""
+    if two_var is None:
+        two_var = 2 * (scale**2)
+    if log_scale is None:
+        log_scale = scale.log()
+    return -((x - loc) ** 2) / two_var - log_scale - _LOG_SQRT_2PI
+
+
+def _tanh_ladj(x: torch.Tensor) -> torch.Tensor:
+    """``TanhTransform.log_abs_det_jacobian(x, tanh(x))``."""
+    return 2.0 * (_LOG_2 - x - softplus(-2.0 * x))
+
+
+def _tanh_lim(dtype: torch.dtype) -> float:
+    # TorchRL's SafeTanhTransform clamps to ±(1 − resolution) in both directions
+    return 1.0 - torch.finfo(dtype).resolution
+
+
+def _tanh_normal_log_prob_pre(x: torch.Tensor, loc: torch.Tensor, scale: torch.Tensor,
+                              two_var: torch.Tensor | None = None,
+                              log_scale: torch.Tensor | None = None) -> torch.Tensor:
+    """log-density of ``tanh(x)`` under TanhNormal(loc, scale) on [−1, 1] given the pre-image ``x``
+    (TransformedDistribution.log_prob's accumulation order)."""
+    return (0.0 - _tanh_ladj(x).sum(-1)) + _normal_log_prob(x, loc, scale, two_var, log_scale).sum(-1)
+
+
 class _GaussianParams(nn.Module):
     def __init__(self, encoder, num_options, action_dim, state_dependent_scale, init_log_std):
         super().__init__()
@@ -47,7 +107,8 @@ class _GaussianParams(nn.Module):
         if self.state_dependent_scale:
             loc, log_std = out.chunk(2, -1)
         else:
-            loc, log_std = out, self.log_std.expand_as(out)
+            # clamp/exp the [K, A] parameter, then broadcast (same values as on the expanded tensor)
+            return out, self.log_std.clamp(-20.0, 2.0).exp().expand_as(out)
         return loc, log_std.clamp(-20.0, 2.0).exp()
 
 
@@ -105,11 +166,91 @@ class GaussianIntraOptionPolicy(TensorDictModule):
 
     def dist(self, loc: torch.Tensor, scale: torch.Tensor, option: torch.Tensor) -> D.Distribution:
         """Distribution of option ``option`` (``batch``-shaped ints) from all options' parameters."""
-        loc = gather_option(loc, option, -2)
-        scale = gather_option(scale, option, -2)
+        loc, scale = _select_pair(loc, scale, option, self.num_options)
         if self.distribution == "tanh_normal":
             return TanhNormal(loc, scale, low=self.low, high=self.high)
         return IndependentNormal(loc, scale)
+
+    # -------------------------------------------------------------- fast paths (same values as dist())
+    def _fast(self) -> bool:
+        """Whether the direct formulas apply: a plain Normal, or a TanhNormal on exactly [−1, 1]
+        (other bounds add TorchRL's affine transform: those go through :meth:`dist`)."""
+        if self.distribution == "normal":
+            return True
+        key = (self.low.data_ptr(), self.low._version, self.high.data_ptr(), self.high._version)
+        if getattr(self, "_unit_bounds_key", None) != key:
+            self._unit_bounds = bool((self.low == -1.0).all()) and bool((self.high == 1.0).all())
+            self._unit_bounds_key = key
+        return self._unit_bounds
+
+    def _log_prob(self, loc: torch.Tensor, scale: torch.Tensor, option: torch.Tensor,
+                  action: torch.Tensor) -> torch.Tensor:
+        """``self.dist(loc, scale, option).log_prob(action)``."""
+        if not self._fast():
+            return self.dist(loc, scale, option).log_prob(action)
+        loc, scale = _select_pair(loc, scale, option, self.num_options)
+        if self.distribution == "normal":
+            return _normal_log_prob(action, loc, scale).sum(-1)
+        lim = _tanh_lim(action.dtype)
+        x = action.clamp(-lim, lim).atanh()  # SafeTanhTransform's inverse
+        return _tanh_normal_log_prob_pre(x, loc, scale)
+
+    def _log_prob_entropy(self, loc: torch.Tensor, scale: torch.Tensor, option: torch.Tensor,
+                          action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(log π_ω(action|s), H)`` of option ``option``, with H as ``OptionActor``'s ``_entropy``:
+        analytic for the Normal; for the TanhNormal the one-sample reparameterised estimate
+        ``−log π(ã)`` with ``ã = tanh(loc + ε·scale)``, scored at its exact pre-image (TorchRL's
+        ``TanhNormal.rsample_and_log_prob``), so there is no tanh → atanh round trip."""
+        if not self._fast():
+            from torchrl_oirl.modules.option_actor import _entropy
+
+            dist = self.dist(loc, scale, option)
+            return dist.log_prob(action), _entropy(dist)
+        loc, scale = _select_pair(loc, scale, option, self.num_options)
+        log_scale = scale.log()  # shared by the log-prob and the entropy
+        if self.distribution == "normal":
+            entropy = (0.5 + 0.5 * math.log(2 * math.pi) + log_scale).sum(-1)
+            return _normal_log_prob(action, loc, scale, log_scale=log_scale).sum(-1), entropy
+        two_var = 2 * (scale**2)
+        lim = _tanh_lim(action.dtype)
+        x = action.clamp(-lim, lim).atanh()
+        log_prob = _tanh_normal_log_prob_pre(x, loc, scale, two_var, log_scale)
+        eps = _standard_normal(loc.shape, dtype=loc.dtype, device=loc.device)
+        x_new = loc + eps * scale
+        entropy = -_tanh_normal_log_prob_pre(x_new, loc, scale, two_var, log_scale)
+        return log_prob, entropy
+
+    def _act(self, loc: torch.Tensor, scale: torch.Tensor, option: torch.Tensor,
+             explore: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(action, log π_ω(action|s))`` as ``dist.sample()`` (or ``deterministic_sample``) then
+        ``dist.log_prob(action)`` would give; no gradient."""
+        if not self._fast():
+            dist = self.dist(loc, scale, option)
+            action = dist.sample() if explore else dist.deterministic_sample
+            return action, dist.log_prob(action)
+        with torch.no_grad():
+            loc, scale = _select_pair(loc, scale, option, self.num_options)
+            x = torch.normal(loc, scale) if explore else loc
+            if self.distribution == "normal":
+                return x, _normal_log_prob(x, loc, scale).sum(-1)
+            lim = _tanh_lim(x.dtype)
+            action = x.tanh().clamp(-lim, lim)  # SafeTanhTransform
+            pre = action.clamp(-lim, lim).atanh()  # scored from the action, as dist.log_prob(action)
+            return action, _tanh_normal_log_prob_pre(pre, loc, scale)
+
+    def _all_options_log_prob(self, loc: torch.Tensor, scale: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``log π_ω(action|s)`` for every option at once: ``[..., K]`` (one pass, not K)."""
+        if not self._fast():
+            batch = action.shape[:-1]
+            cols = [self.dist(loc, scale, torch.full(batch, w, dtype=torch.long, device=action.device)).log_prob(action)
+                    for w in range(self.num_options)]
+            return torch.stack(cols, -1)
+        a = action.unsqueeze(-2)  # [..., 1, A] against [..., K, A]
+        if self.distribution == "normal":
+            return _normal_log_prob(a, loc, scale).sum(-1)
+        lim = _tanh_lim(action.dtype)
+        x = a.clamp(-lim, lim).atanh().expand_as(loc)
+        return _tanh_normal_log_prob_pre(x, loc, scale)
 
 
 class CategoricalIntraOptionPolicy(TensorDictModule):
@@ -137,7 +278,26 @@ class CategoricalIntraOptionPolicy(TensorDictModule):
         return (self.module(*inputs),)
 
     def dist(self, logits: torch.Tensor, option: torch.Tensor) -> D.Distribution:
-        return _Categorical(logits=gather_option(logits, option, -2))
+        return _Categorical(logits=_select_option(logits, option, -2, self.num_options))
+
+    # same interface as GaussianIntraOptionPolicy's fast paths (a Categorical is cheap to build)
+    def _log_prob(self, logits, option, action):
+        return self.dist(logits, option).log_prob(action)
+
+    def _log_prob_entropy(self, logits, option, action):
+        dist = self.dist(logits, option)
+        return dist.log_prob(action), dist.entropy()
+
+    def _act(self, logits, option, explore):
+        with torch.no_grad():
+            dist = self.dist(logits, option)
+            action = dist.sample() if explore else dist.deterministic_sample
+            return action, dist.log_prob(action)
+
+    def _all_options_log_prob(self, logits, action):
+        log_p = logits - logits.logsumexp(-1, keepdim=True)  # torch Categorical's normalisation, [..., K, n]
+        index = action.long().unsqueeze(-1).unsqueeze(-1).expand(*log_p.shape[:-1], 1)
+        return log_p.gather(-1, index).squeeze(-1)
 
 
 class _Categorical(D.Categorical):

@@ -26,7 +26,12 @@ from torchrl_oirl.modules.intra_option import (
     gather_option,
 )
 from torchrl_oirl.modules.keys import OptionKeys
-from torchrl_oirl.modules.option_heads import EpsilonGreedyOptionSelector, OptionSelector, TerminationHead
+from torchrl_oirl.modules.option_heads import (
+    EpsilonGreedyOptionSelector,
+    OptionHeadNetwork,
+    OptionSelector,
+    TerminationHead,
+)
 
 __all__ = ["OptionActor"]
 
@@ -160,6 +165,47 @@ class OptionActor(TensorDictModuleBase):
     def action_dist(self, params: tuple[torch.Tensor, ...], option: torch.Tensor) -> D.Distribution:
         return self.intra_option_policy.dist(*params, option=option)
 
+    def _option_heads(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(option_logits, termination_probs)``; when π_Ω and β share one trunk (the default
+        ``make_option_actor_critic`` layout) the trunk runs once for both heads."""
+        sel, term = self.selector, self.termination
+        if (
+            term is not None
+            and type(sel) is OptionSelector
+            and type(term) is TerminationHead
+            and type(sel.module) is OptionHeadNetwork
+            and type(term.module.head) is OptionHeadNetwork
+            and sel.module.per_option_features is None
+            and term.module.head.per_option_features is None
+            and sel.module.encoder is term.module.head.encoder
+        ):
+            features = sel.module.encoder(*inputs)
+            return sel.module.linear(features), torch.sigmoid(term.module.head.linear(features))
+        return self.option_logits(*inputs), self.termination_probs(*inputs)
+
+    # fast paths of the intra-option policies (same values as action_dist(...)), with a fallback
+    # through the distribution for policies that do not provide them
+    def _log_prob(self, params, option, action) -> torch.Tensor:
+        fast = getattr(self.intra_option_policy, "_log_prob", None)
+        if fast is None:
+            return self.action_dist(params, option).log_prob(action)
+        return fast(*params, option, action)
+
+    def _log_prob_entropy(self, params, option, action) -> tuple[torch.Tensor, torch.Tensor]:
+        fast = getattr(self.intra_option_policy, "_log_prob_entropy", None)
+        if fast is None:
+            dist = self.action_dist(params, option)
+            return dist.log_prob(action), _entropy(dist)
+        return fast(*params, option, action)
+
+    def _act(self, params, option, explore: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        fast = getattr(self.intra_option_policy, "_act", None)
+        if fast is None:
+            dist = self.action_dist(params, option)
+            action = dist.sample() if explore else dist.deterministic_sample
+            return action, dist.log_prob(action)
+        return fast(*params, option, explore)
+
     def _explore(self) -> bool:
         etype = exploration_type() or self.default_interaction_type
         return etype == ExplorationType.RANDOM
@@ -176,14 +222,15 @@ class OptionActor(TensorDictModuleBase):
         if prev is None:
             raise KeyError(f"OptionActor needs {keys.prev_option!r} (add the OptionCarry transform, see make_option_env).")
         is_init = is_init.reshape(prev.shape)
-        logits = self.option_logits(*inputs)
-        log_pi_omega = logits.log_softmax(-1)
         if self.num_options == 1:
             option = torch.zeros_like(prev)
             terminated = torch.ones_like(is_init)
-            beta_prev = torch.ones(prev.shape, device=logits.device)
+            beta_prev = torch.ones(prev.shape, device=prev.device)
+            # log π_Ω of the only option: log_softmax of one logit is exactly 0
+            option_log_prob = torch.zeros(prev.shape, device=prev.device)
         else:
-            beta_prev = gather_option(self.termination_probs(*inputs), prev.clamp(0, self.num_options - 1), -1)
+            logits, betas = self._option_heads(*inputs)
+            beta_prev = gather_option(betas, prev.clamp(0, self.num_options - 1), -1)
             if explore:
                 terminated = is_init | (torch.rand_like(beta_prev) < beta_prev)
                 new_option = D.Categorical(logits=logits).sample()
@@ -191,14 +238,14 @@ class OptionActor(TensorDictModuleBase):
                 terminated = is_init | (beta_prev > 0.5)
                 new_option = logits.argmax(-1)
             option = torch.where(terminated, new_option, prev)
-        dist = self.action_dist(self.action_params(*inputs), option)
-        action = dist.sample() if explore else dist.deterministic_sample
+            option_log_prob = gather_option(logits.log_softmax(-1), option, -1)
+        action, action_log_prob = self._act(self.action_params(*inputs), option, explore)
         tensordict.set(keys.option, option)
         tensordict.set(keys.termination_prob, beta_prev.detach())
         tensordict.set(keys.option_terminated, terminated)
-        tensordict.set(keys.option_log_prob, gather_option(log_pi_omega, option, -1).detach())
+        tensordict.set(keys.option_log_prob, option_log_prob.detach())
         tensordict.set(keys.action, action.detach())
-        tensordict.set(keys.action_log_prob, dist.log_prob(action).detach())
+        tensordict.set(keys.action_log_prob, action_log_prob.detach())
         return tensordict
 
     # ------------------------------------------------------------------ scoring
@@ -206,8 +253,7 @@ class OptionActor(TensorDictModuleBase):
         """log π_{ω}(a|s) of the stored option and action under the current parameters."""
         inputs = self.observations(tensordict)
         option = tensordict.get(self.keys.option)
-        dist = self.action_dist(self.action_params(*inputs), option)
-        return dist.log_prob(tensordict.get(self.keys.action))
+        return self._log_prob(self.action_params(*inputs), option, tensordict.get(self.keys.action))
 
     def get_dist(self, tensordict: TensorDictBase) -> D.Distribution:
         """Action distribution of the *stored* option (no re-sampling of the option)."""
@@ -223,14 +269,16 @@ class OptionActor(TensorDictModuleBase):
         """
         inputs = self.observations(tensordict)
         option = tensordict.get(self.keys.option)
-        dist = self.action_dist(self.action_params(*inputs), option)
-        out = {
-            "action_log_prob": dist.log_prob(tensordict.get(self.keys.action)),
-            "option_logits": self.option_logits(*inputs),
-            "termination_probs": self.termination_probs(*inputs),
-        }
+        params = self.action_params(*inputs)
+        action = tensordict.get(self.keys.action)
         if with_entropy:
-            out["entropy"] = _entropy(dist)
+            log_prob, entropy = self._log_prob_entropy(params, option, action)
+        else:
+            log_prob = self._log_prob(params, option, action)
+        logits, betas = self._option_heads(*inputs)
+        out = {"action_log_prob": log_prob, "option_logits": logits, "termination_probs": betas}
+        if with_entropy:
+            out["entropy"] = entropy
         return out
 
     def all_options_log_prob(self, tensordict: TensorDictBase, action: torch.Tensor | None = None) -> torch.Tensor:
@@ -238,6 +286,9 @@ class OptionActor(TensorDictModuleBase):
         inputs = self.observations(tensordict)
         action = tensordict.get(self.keys.action) if action is None else action
         params = self.action_params(*inputs)
+        fast = getattr(self.intra_option_policy, "_all_options_log_prob", None)
+        if fast is not None:
+            return fast(*params, action)  # one batched evaluation over the K options
         batch = action.shape[: action.ndim - (0 if self.intra_option_policy.distribution == "categorical" else 1)]
         cols = []
         for w in range(self.num_options):

@@ -275,14 +275,14 @@ class RecursiveDiscriminatorLoss(LossModule):
                 obs = [frontier.get(key) for key in obs_keys]
                 option = frontier.get("option")
                 weight = frontier.get("weight")
-                logits = actor.option_logits(*obs)
                 if actor.num_options == 1:
                     # one option: the "new option" branch is the same option, with weight 1
                     options, beta = option, torch.ones_like(weight)
                     branch_weight = weight * self.gamma
                     rep = 1
                 else:
-                    beta = gather_option(actor.termination_probs(*obs), option, -1)
+                    logits, betas = actor._option_heads(*obs)  # shared π_Ω/β trunk evaluated once
+                    beta = gather_option(betas, option, -1)
                     new_option = D.Categorical(logits=logits).sample()
                     options = torch.cat([new_option, option])
                     branch_weight = torch.cat([weight * self.gamma * beta, weight * self.gamma * (1 - beta)])
@@ -291,9 +291,8 @@ class RecursiveDiscriminatorLoss(LossModule):
                 if rep == 2:
                     branch = torch.cat([branch, branch], 0)
                 branch_obs = [branch.get(key) for key in obs_keys]
-                dist = actor.action_dist(actor.action_params(*branch_obs), options)
-                action = dist.sample()
-                log_pi = dist.log_prob(action)
+                # a ~ π_ω(·|s') and its log-prob (as dist.sample() + dist.log_prob, without the objects)
+                action, log_pi = actor._act(actor.action_params(*branch_obs), options, True)
                 out = look.step(branch, action)
                 steps += branch.shape[0]
             terminated = out.get("terminated")

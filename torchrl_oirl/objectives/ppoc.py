@@ -10,11 +10,18 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
 from torchrl_oirl.modules.intra_option import gather_option
-from torchrl_oirl.modules.option_actor import OptionActor, _entropy
+from torchrl_oirl.modules.option_actor import OptionActor, _entropy  # noqa: F401
 from torchrl_oirl.modules.option_heads import OptionCritic
 from torchrl_oirl.objectives.value import OptionAwareGAE
 
 __all__ = ["PPOCLoss"]
+
+
+def _take(x: torch.Tensor, option: torch.Tensor, index: torch.Tensor | None) -> torch.Tensor:
+    """``gather_option(x, option, -1)`` with a precomputed ``option.long().unsqueeze(-1)`` index."""
+    if index is None:
+        return gather_option(x, option, -1)
+    return x.gather(-1, index).squeeze(-1)
 
 
 class PPOCLoss(LossModule):
@@ -212,20 +219,22 @@ class PPOCLoss(LossModule):
         if self.normalize_advantage and advantage.numel() > 1:
             advantage = (advantage - advantage.mean()) / advantage.std().clamp_min(1e-6)
 
-        # intra-option PPO on the stored (option, action)
-        dist = actor.action_dist(actor.action_params(*obs), option)
-        log_weight = dist.log_prob(action) - old_log_prob
+        # intra-option PPO on the stored (option, action); log-prob and entropy in one pass over
+        # the option's parameters (no distribution objects: see OptionActor._log_prob_entropy)
+        log_prob, entropy = actor._log_prob_entropy(actor.action_params(*obs), option, action)
+        log_weight = log_prob - old_log_prob
         ratio = log_weight.exp()
         clipped = log_weight.clamp(self._log_clip_low, self._log_clip_high)
         gain = torch.minimum(ratio * advantage, clipped.exp() * advantage)
-        entropy = _entropy(dist)
         out = {
             "loss_objective": -gain.mean(),
             "loss_entropy": -self.entropy_coeff * entropy.mean(),
         }
 
         q_all = critic.values(*obs)
-        q = gather_option(q_all, option, -1)
+        # gather indices built once and shared by every per-option selection below
+        opt_index = option.long().unsqueeze(-1) if option.dim() == q_all.dim() - 1 else None
+        q = q_all.select(-1, 0) if self.num_options == 1 else _take(q_all, option, opt_index)
         out["loss_critic"] = self.critic_coeff * (q - target.to(q.dtype)).pow(2).mean()
 
         with torch.no_grad():
@@ -239,22 +248,24 @@ class PPOCLoss(LossModule):
             }
 
         if self.num_options > 1:
-            logits = actor.option_logits(*obs)
+            logits, betas = actor._option_heads(*obs)  # one pass of the shared π_Ω/β trunk
             log_pi = logits.log_softmax(-1)
+            pi_all = log_pi.exp()
             q_det = q_all.detach()
-            v = (log_pi.detach().exp() * q_det).sum(-1)
+            v = (pi_all.detach() * q_det).sum(-1)
             # termination: β of the option that was active before s_t
             prev = self._get(tensordict, k.prev_option)
+            prev_index = prev.long().unsqueeze(-1) if prev.dim() == q_all.dim() - 1 else None
             not_init = (~self._get(tensordict, k.is_init).reshape(prev.shape)).to(q.dtype)
-            beta_prev = gather_option(actor.termination_probs(*obs), prev, -1)
-            term_adv = gather_option(q_det, prev, -1) - v + self.deliberation_cost
+            beta_prev = _take(betas, prev, prev_index)
+            term_adv = _take(q_det, prev, prev_index) - v + self.deliberation_cost
             out["loss_termination"] = self.termination_coeff * (beta_prev * term_adv * not_init).mean()
-            # policy over options: where it picked the option
+            # policy over options: where it picked the option (Q(s, ω) of the executed ω is q, detached)
             decision = self._get(tensordict, k.option_terminated).reshape(option.shape).to(q.dtype)
-            option_adv = gather_option(q_det, option, -1) - v
-            pg = gather_option(log_pi, option, -1) * option_adv * decision
+            option_adv = q.detach() - v
+            pg = _take(log_pi, option, opt_index) * option_adv * decision
             out["loss_option"] = -self.option_coeff * pg.sum() / decision.sum().clamp_min(1.0)
-            option_entropy = -(log_pi.exp() * log_pi).sum(-1)
+            option_entropy = -(pi_all * log_pi).sum(-1)
             out["loss_option_entropy"] = -self.option_entropy_coeff * option_entropy.mean()
             with torch.no_grad():
                 diag["option_entropy"] = option_entropy.mean()

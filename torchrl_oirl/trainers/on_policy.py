@@ -235,30 +235,49 @@ class OnPolicyTrainer:
         keys = [k for k in self.loss.in_keys if k in batch.keys(True)]
         flat = batch.select(*keys).reshape(-1).to(self.device)
         n = flat.shape[0]
-        sums: dict[str, torch.Tensor] = {}
-        count = 0
+        params = self.optimizer.param_groups[0]["params"]
+        all_params = [p for group in self.optimizer.param_groups for p in group["params"]]
+        max_norm = float(cfg.max_grad_norm)
+        # the inlined clipping below needs one CPU device and one dtype (checked once, not per step)
+        inline_clip = len({(p.device, p.dtype) for p in params}) == 1 and params[0].device.type == "cpu"
+        names: list[str] | None = None
+        loss_names: list[str] = []
+        rows: list[torch.Tensor] = []
         for _ in range(cfg.epochs):
             # one gather per epoch, then cheap contiguous slices
             for minibatch in flat[torch.randperm(n, device=flat.device)].split(self.minibatch_size):
                 out = self.loss(minibatch)
-                total = sum(v for k, v in out.items() if k.startswith("loss_"))
-                self.optimizer.zero_grad(set_to_none=True)
+                if names is None:
+                    names = list(out.keys())
+                    loss_names = [k for k in names if k.startswith("loss_")]
+                values = [out.get(k) for k in names]
+                total = values[names.index(loss_names[0])]
+                for k in loss_names[1:]:
+                    total = total + out.get(k)
+                for p in all_params:  # optimizer.zero_grad(set_to_none=True), without its per-call wrappers
+                    p.grad = None
                 total.backward()
-                grad_norm = torch.nn.utils.clip_grad_norm_(self.optimizer.param_groups[0]["params"], cfg.max_grad_norm)
+                if inline_clip:
+                    grad_norm = _clip_grad_norm(params, max_norm)
+                else:
+                    grad_norm = torch.nn.utils.clip_grad_norm_(params, max_norm)
                 self.optimizer.step()
-                out = out.detach()
-                out.set("grad_norm", grad_norm.detach())
-                for k, v in out.items():
-                    sums[k] = sums.get(k, 0) + v
-                count += 1
+                # one flat row of detached figures per minibatch; averaged once at the end
+                rows.append(torch.cat([v.detach().reshape(-1) for v in values]
+                                      + [grad_norm.reshape(1)]))
+        if not rows:
+            return {}
+        mean = torch.stack(rows).mean(0).tolist()
         metrics = {}
-        for k, v in sums.items():
-            v = v / count
-            if v.numel() == 1:
-                metrics[f"train/{k}"] = float(v)
+        i = 0
+        for k in names + ["grad_norm"]:
+            size = 1 if k == "grad_norm" else out.get(k).numel()
+            if size == 1:
+                metrics[f"train/{k}"] = float(mean[i])
             else:
-                for i, x in enumerate(v.reshape(-1).tolist()):
-                    metrics[f"train/{k}_{i}"] = x
+                for j in range(size):
+                    metrics[f"train/{k}_{j}"] = mean[i + j]
+            i += size
         return metrics
 
     def evaluate(self, env: EnvBase) -> dict[str, float]:
@@ -346,6 +365,19 @@ class OnPolicyTrainer:
             for k, v in metrics.items():
                 if k != "frames" and math.isfinite(v):
                     self.logger.log_scalar(k, v, step=self.frames)
+
+
+@torch.no_grad()
+def _clip_grad_norm(params: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """``torch.nn.utils.clip_grad_norm_(params, max_norm)`` (L2, foreach) for parameters on one CPU
+    device with one dtype, without its per-call grouping: the same kernels on the same gradients."""
+    grads = [p.grad for p in params if p.grad is not None]
+    if not grads:
+        return torch.tensor(0.0)
+    total_norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
+    clip_coef = max_norm / (total_norm + 1e-6)
+    torch._foreach_mul_(grads, torch.clamp(clip_coef, max=1.0))
+    return total_norm
 
 
 def _episode_stats(batch: TensorDictBase) -> dict[str, float]:

@@ -1,0 +1,337 @@
+"""Whole-loop throughput, side by side: raw env, TorchRL PPO, Stable-Baselines3 PPO, PPOC K=1/2/4, oIRL.
+
+Every row is a *whole training loop* (collection + updates) with the paper's settings
+(2048 steps per batch, 10 epochs, minibatch 64, 2×64 networks), on the same env and the same
+thread budget, each in its own subprocess (clean peak RSS), timed for about ``--seconds``
+after one warm-up iteration:
+
+* ``raw_env``: our batched env (``make_env``) stepped with random actions (``step_and_maybe_reset``),
+  the ceiling of this machine for that env;
+* ``torchrl_ppo``: TorchRL's own PPO (``ClipPPOLoss`` + ``GAE`` + ``Collector`` + replay-buffer
+  minibatches, as TorchRL's PPO example; ``_common.TorchRLPPO``) on our env;
+* ``sb3_ppo``: Stable-Baselines3 PPO (``MlpPolicy`` 2×64, ``n_steps·n_envs = 2048``, batch 64,
+  10 epochs) on the gymnasium env (``Ant-v5`` / ``HalfCheetah-v5`` / ``MiniGrid-LavaCrossingS9N1-v0``)
+  with ``--num-envs`` envs in a ``DummyVecEnv``; ``sb3_ppo_1env`` is the same with one env;
+* ``ppoc_k1`` / ``ppoc_k2`` / ``ppoc_k4``: our ``PPOCLoss`` in ``OnPolicyTrainer``;
+* ``oirl_k4_depth0`` / ``oirl_k4_depth1``: one full oIRL iteration (collect → discriminator step
+  with ``RecursiveDiscriminatorLoss`` → relabel → PPOC epochs), built as ``train_oirl`` does,
+  with stand-in demonstrations (a rollout of the policy itself).
+
+Usage::
+
+    .venv/bin/python benchmarks/throughput.py --env Ant --seconds 45
+    .venv/bin/python benchmarks/throughput.py --env HalfCheetah --out results/throughput_halfcheetah.json
+
+Writes ``results/throughput.json`` and prints a table.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _common import (ROOT, MACHINE_NOTE, command_line, git_head, machine_state, package_commit, peak_rss_mb,
+                     set_threads)
+
+ROWS = ("raw_env", "torchrl_ppo", "sb3_ppo", "sb3_ppo_1env", "ppoc_k1", "ppoc_k2", "ppoc_k4",
+        "oirl_k4_depth0", "oirl_k4_depth1")
+PACKAGE_ROWS = ("ppoc_k1", "ppoc_k2", "ppoc_k4", "oirl_k4_depth0", "oirl_k4_depth1")
+GYM_IDS = {"Ant": "Ant-v5", "HalfCheetah": "HalfCheetah-v5", "Walker2d": "Walker2d-v5",
+           "LavaCrossing-M": "MiniGrid-LavaCrossingS9N1-v0"}
+
+
+# ------------------------------------------------------------------------------------------- rows
+def row_raw_env(args) -> dict:
+    import torch
+    from torchrl_oirl.envs import make_env
+
+    env = make_env(args.env, num_envs=args.num_envs, seed=0)
+    td = env.reset()
+    n = args.num_envs
+
+    def step():
+        nonlocal td
+        for _ in range(args.frames_per_batch // n):
+            td.set("action", env.action_spec.rand())
+            _, td = env.step_and_maybe_reset(td)
+
+    from _common import time_callable
+
+    with torch.no_grad():
+        return time_callable(step, warmup=1, seconds=args.seconds, frames_per_call=args.frames_per_batch)
+
+
+def row_torchrl_ppo(args) -> dict:
+    from _common import TorchRLPPO, time_callable
+
+    ppo = TorchRLPPO(args.env, num_envs=args.num_envs, frames_per_batch=args.frames_per_batch, epochs=args.epochs,
+                     minibatch_size=args.minibatch_size)
+    try:
+        return time_callable(ppo.iteration, warmup=1, seconds=args.seconds, frames_per_call=args.frames_per_batch)
+    finally:
+        ppo.shutdown()
+
+
+def row_sb3(args, n_envs: int) -> dict:
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    gym_id = GYM_IDS[args.env]
+    wrapper = None
+    if gym_id.startswith("MiniGrid"):
+        import minigrid  # noqa: F401  (registers the ids)
+        from minigrid.wrappers import ImgObsWrapper
+
+        wrapper = ImgObsWrapper
+    venv = make_vec_env(gym_id, n_envs=n_envs, seed=0, wrapper_class=wrapper)
+    n_steps = args.frames_per_batch // n_envs
+
+    class Timer(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.starts: list[float] = []
+            self.cpu: list[float] = []
+            self.new = False
+
+        def _on_rollout_start(self) -> None:
+            self.starts.append(time.perf_counter())
+            self.cpu.append(time.process_time())
+            self.new = True
+
+        def _on_step(self) -> bool:
+            if self.new:
+                self.new = False
+                s = self.starts
+                if len(s) >= 4 and s[-1] - s[1] >= args.seconds:
+                    return False
+            return True
+
+    model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=args.minibatch_size, n_epochs=args.epochs,
+                learning_rate=3e-4, gamma=0.99, gae_lambda=0.95, clip_range=0.2, max_grad_norm=0.5,
+                policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}}, device="cpu", seed=0, verbose=0)
+    timer = Timer()
+    model.learn(total_timesteps=10**9, callback=timer)
+    s = timer.starts
+    times = [b - a for a, b in zip(s[1:-1], s[2:])]  # first iteration = warm-up
+    total = sum(times)
+    cpu = timer.cpu[-1] - timer.cpu[1]
+    return {"iterations": len(times), "frames": len(times) * n_steps * n_envs, "seconds": total,
+            "steps_per_s": len(times) * n_steps * n_envs / total, "s_per_iter": total / len(times),
+            "cpu_s_per_iter": cpu / len(times), "steps_per_cpu_s": len(times) * n_steps * n_envs / cpu,
+            "per_iter_s": [round(x, 4) for x in times], "gym_id": gym_id, "n_envs": n_envs}
+
+
+def row_ppoc(args, k: int) -> dict:
+    from _common import build_ppoc_trainer, time_iterations
+
+    with tempfile.TemporaryDirectory() as tmp:
+        trainer = build_ppoc_trainer(args.env, k, num_envs=args.num_envs, frames_per_batch=args.frames_per_batch,
+                                     epochs=args.epochs, minibatch_size=args.minibatch_size, run_dir=tmp)
+        return time_iterations(trainer, warmup=1, seconds=args.seconds)
+
+
+def row_oirl(args, depth: int) -> dict:
+    from _common import build_oirl_trainer, time_iterations
+
+    with tempfile.TemporaryDirectory() as tmp:
+        trainer, info = build_oirl_trainer(args.env, 4, depth, num_envs=args.num_envs,
+                                           frames_per_batch=args.frames_per_batch, epochs=args.epochs,
+                                           minibatch_size=args.minibatch_size, run_dir=tmp,
+                                           lookahead_samples=args.lookahead_samples)
+        res = time_iterations(trainer, warmup=1, seconds=args.seconds)
+        res.update(info)
+        return res
+
+
+def run_row(args) -> dict:
+    set_threads(args.threads)
+    name = args.row
+    before = machine_state()
+    t0 = time.perf_counter()
+    if name == "raw_env":
+        res = row_raw_env(args)
+    elif name == "torchrl_ppo":
+        res = row_torchrl_ppo(args)
+    elif name == "sb3_ppo":
+        res = row_sb3(args, args.num_envs)
+    elif name == "sb3_ppo_1env":
+        res = row_sb3(args, 1)
+    elif name.startswith("ppoc_k"):
+        res = row_ppoc(args, int(name[len("ppoc_k"):]))
+    elif name.startswith("oirl_k4_depth"):
+        res = row_oirl(args, int(name[len("oirl_k4_depth"):]))
+    else:
+        raise ValueError(f"unknown row {name!r}")
+    res["peak_rss_mb"] = round(peak_rss_mb(), 1)
+    res["row_wall_s"] = round(time.perf_counter() - t0, 1)
+    res["machine_state"] = {"start": before, "end": machine_state()}
+    return res
+
+
+# ------------------------------------------------------------------------------------------- driver
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="Ant", help="Ant, HalfCheetah or LavaCrossing-M")
+    p.add_argument("--rows", nargs="+", default=list(ROWS), choices=ROWS)
+    p.add_argument("--seconds", type=float, default=45.0, help="timed seconds per row (after one warm-up iteration)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads in every row")
+    p.add_argument("--num-envs", type=int, default=8, help="envs per process in every row (sb3_ppo_1env: 1)")
+    p.add_argument("--frames-per-batch", type=int, default=2048)
+    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--minibatch-size", type=int, default=64)
+    p.add_argument("--lookahead-samples", type=int, default=None)
+    p.add_argument("--repeats", type=int, default=2, help="rounds over all rows (order alternates); median reported")
+    p.add_argument("--baseline-root", default="",
+                   help="also run the package rows against this copy of the package (before/after, same run)")
+    p.add_argument("--notes", default="", help="JSON file with a list of notes to store")
+    p.add_argument("--label", default="", help="free text stored with the results (e.g. 'before optimisation')")
+    p.add_argument("--out", default=str(ROOT / "results" / "throughput.json"))
+    p.add_argument("--row", help=argparse.SUPPRESS)
+    p.add_argument("--row-out", help=argparse.SUPPRESS)
+    args = p.parse_args()
+
+    if args.row:
+        res = run_row(args)
+        Path(args.row_out).write_text(json.dumps(res))
+        return
+
+    # jobs: (label, row, package root); with --baseline-root the package rows also run against that
+    # snapshot (label "<row>@baseline"), interleaved in the same rounds, for before/after figures
+    jobs = [(name, name, None) for name in args.rows]
+    if args.baseline_root:
+        jobs += [(f"{name}@baseline", name, args.baseline_root) for name in args.rows if name in PACKAGE_ROWS]
+    runs: dict[str, list[dict]] = {label: [] for label, _, _ in jobs}
+    env = dict(os.environ, OMP_NUM_THREADS=str(args.threads), MKL_NUM_THREADS=str(args.threads))
+    passthrough = ["--env", args.env, "--seconds", str(args.seconds), "--threads", str(args.threads),
+                   "--num-envs", str(args.num_envs), "--frames-per-batch", str(args.frames_per_batch),
+                   "--epochs", str(args.epochs), "--minibatch-size", str(args.minibatch_size)]
+    if args.lookahead_samples is not None:
+        passthrough += ["--lookahead-samples", str(args.lookahead_samples)]
+    with tempfile.TemporaryDirectory() as tmp:
+        for rnd in range(args.repeats):
+            # alternate the order between rounds so a drift in machine load does not favour a row
+            order = list(jobs) if rnd % 2 == 0 else list(reversed(jobs))
+            for name, row, root in order:
+                if runs[name] and "error" in runs[name][-1]:
+                    continue
+                out = Path(tmp) / f"{name}-{rnd}.json"
+                print(f"[{time.strftime('%H:%M:%S')}] round {rnd + 1}/{args.repeats} {name} ...", flush=True)
+                job_env = dict(env, OIRL_PACKAGE_ROOT=root, PYTHONPATH=root) if root else env
+                proc = subprocess.run([sys.executable, __file__, *passthrough, "--row", row, "--row-out", str(out)],
+                                      cwd=ROOT / "benchmarks", env=job_env, capture_output=True, text=True)
+                if proc.returncode != 0 or not out.exists():
+                    err = (proc.stderr or proc.stdout).strip().splitlines()
+                    runs[name].append({"error": " | ".join(err[-3:]) if err else f"exit code {proc.returncode}"})
+                    print(f"    failed: {runs[name][-1]['error']}", flush=True)
+                    continue
+                runs[name].append(json.loads(out.read_text()))
+                r = runs[name][-1]
+                print(f"    {r['steps_per_s']:.0f} steps/s, peak RSS {r['peak_rss_mb']:.0f} MB", flush=True)
+
+    # per row: the median round (by steps/s); rounds are kept in the JSON
+    results: dict[str, dict] = {}
+    for name, rs in runs.items():
+        ok = [r for r in rs if "error" not in r]
+        if not ok:
+            results[name] = rs[-1]
+            continue
+        ok_sorted = sorted(ok, key=lambda r: r["steps_per_s"])
+        med = dict(ok_sorted[(len(ok_sorted) - 1) // 2])
+        med["steps_per_s"] = statistics.median(r["steps_per_s"] for r in ok)
+        med["rounds_steps_per_s"] = [round(r["steps_per_s"], 1) for r in ok]
+        med["steps_per_cpu_s"] = statistics.median(r["steps_per_cpu_s"] for r in ok)
+        med["rounds_steps_per_cpu_s"] = [round(r["steps_per_cpu_s"], 1) for r in ok]
+        med["peak_rss_mb"] = max(r["peak_rss_mb"] for r in ok)
+        results[name] = med
+
+    def rate(name):
+        r = results.get(name, {})
+        return r.get("steps_per_s")
+
+    sb3, trl = rate("sb3_ppo"), rate("torchrl_ppo")
+    sb3_cpu = results.get("sb3_ppo", {}).get("steps_per_cpu_s")
+    trl_cpu = results.get("torchrl_ppo", {}).get("steps_per_cpu_s")
+    rows = []
+    for name, _, _ in jobs:
+        r = results[name]
+        row = {"name": name, "steps_per_s": None, "ratio_vs_sb3_ppo": None, "ratio_vs_torchrl_ppo": None,
+               "peak_rss_mb": None}
+        if "error" in r:
+            row["missing"] = r["error"]
+        else:
+            sps = r["steps_per_s"]
+            row.update(steps_per_s=round(sps, 1), peak_rss_mb=r["peak_rss_mb"],
+                       ratio_vs_sb3_ppo=round(sps / sb3, 3) if sb3 else None,
+                       ratio_vs_torchrl_ppo=round(sps / trl, 3) if trl else None,
+                       s_per_iter=round(r["s_per_iter"], 3), iterations_timed=r["iterations"],
+                       rounds_steps_per_s=r.get("rounds_steps_per_s"),
+                       steps_per_cpu_s=round(r["steps_per_cpu_s"], 1),
+                       cpu_ratio_vs_sb3_ppo=round(r["steps_per_cpu_s"] / sb3_cpu, 3) if sb3_cpu else None,
+                       cpu_ratio_vs_torchrl_ppo=round(r["steps_per_cpu_s"] / trl_cpu, 3) if trl_cpu else None,
+                       rounds_steps_per_cpu_s=r.get("rounds_steps_per_cpu_s"))
+            if "phase_s_per_iter" in r:
+                row["phase_s_per_iter"] = {k: round(v, 3) for k, v in r["phase_s_per_iter"].items()}
+            for extra in ("n_envs", "gym_id", "lookahead_samples", "minibatch_size", "demonstrations",
+                          "machine_state"):
+                if extra in r:
+                    row[extra] = r[extra]
+        rows.append(row)
+    baseline_rows = [r for r in rows if r["name"].endswith("@baseline")]
+    rows = [r for r in rows if not r["name"].endswith("@baseline")]
+    if "sb3_ppo" in results and "error" in results["sb3_ppo"]:
+        sb3_missing = results["sb3_ppo"]["error"]
+    else:
+        sb3_missing = None
+    notes = json.loads(Path(args.notes).read_text()) if args.notes else []
+    result = {
+        "env": args.env,
+        "threads": args.threads,
+        "commit": git_head(), "code": package_commit(),
+        "rows": rows,
+        "baseline_rows": baseline_rows,
+        "baseline_code": (f"package snapshot {args.baseline_root} ("
+                          + ((Path(args.baseline_root) / "COMMIT").read_text().strip()
+                             if (Path(args.baseline_root) / "COMMIT").exists() else "?") + ")")
+        if args.baseline_root else None,
+        "command": command_line(),
+        "label": args.label,
+        "settings": {"frames_per_batch": args.frames_per_batch, "epochs": args.epochs,
+                     "minibatch_size": args.minibatch_size, "networks": "2x64 tanh (policy, critic, option heads)",
+                     "num_envs_per_process": args.num_envs, "seconds_per_row": args.seconds,
+                     "warmup_iterations": 1, "lookahead_samples": args.lookahead_samples,
+                     "repeats": args.repeats, "statistic": "median over rounds of each row's steps/s",
+                     "cpu_columns": "steps_per_cpu_s = frames / process CPU seconds (time.process_time) of the "
+                                    "same timed iterations: less sensitive to other jobs on the machine than "
+                                    "wall-clock; cpu_ratio_* are ratios of these",
+                     "each_row": "own subprocess; peak_rss_mb = ru_maxrss of that process"},
+        "sb3_missing": sb3_missing,
+        "machine_note": MACHINE_NOTE,
+        "notes": notes,
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+    print(f"\n{args.env}, {args.threads} thread(s), {args.num_envs} envs/process, "
+          f"{args.frames_per_batch} steps/batch, {args.epochs} epochs, minibatch {args.minibatch_size}")
+    print(f"{'row':<24} {'steps/s':>9} {'vs sb3':>7} {'vs torchrl':>10} {'peak RSS MB':>12} "
+          f"{'steps/cpu-s':>12} {'cpu vs sb3':>10}")
+    for row in rows + baseline_rows:
+        if row["steps_per_s"] is None:
+            print(f"{row['name']:<24} {'missing':>9}  ({row.get('missing', '')[:80]})")
+            continue
+        f = lambda x: f"{x:.2f}" if x is not None else "-"  # noqa: E731
+        print(f"{row['name']:<24} {row['steps_per_s']:>9.0f} {f(row['ratio_vs_sb3_ppo']):>7} "
+              f"{f(row['ratio_vs_torchrl_ppo']):>10} {row['peak_rss_mb']:>12.0f} {row['steps_per_cpu_s']:>12.0f} "
+              f"{f(row['cpu_ratio_vs_sb3_ppo']):>10}")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -252,3 +252,18 @@ def test_learned_reward_transform_replaces_reward():
     assert torch.equal(td["next", "env_reward"].squeeze(-1), base.reward_table[td["sim_state"].squeeze(-1)])
     with pytest.raises(ValueError, match="option_selector"):
         LearnedRewardTransform(disc)
+
+
+def test_deterministic_mode_samples_options_unless_greedy():
+    actor = _actor(4)
+    lin = actor.termination.module.head.linear
+    torch.nn.init.zeros_(lin.weight)
+    torch.nn.init.constant_(lin.bias, -0.85)  # β ≈ 0.3 everywhere
+    env = make_option_env(SerialEnv(2, lambda: GymEnv("Pendulum-v1")), 4)
+    env.set_seed(0)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = env.rollout(100, actor, break_when_any_done=False)
+        assert td["option_terminated"][:, 1:].float().mean() > 0.1  # terminations still sampled
+        actor.greedy_options = True
+        td = env.rollout(100, actor, break_when_any_done=False)
+        assert not td["option_terminated"][:, 1:].any()  # mode of β ≈ 0.3: never terminates

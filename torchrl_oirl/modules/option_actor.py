@@ -57,7 +57,10 @@ class OptionActor(TensorDictModuleBase):
         keys (OptionKeys): key names; ``keys.observation`` must match the heads' ``in_keys``.
         default_interaction_type: behaviour when no exploration type is set; as TorchRL's
             actors, ``DETERMINISTIC`` (collectors set ``RANDOM``). Deterministic execution
-            terminates when β > 0.5, picks argmax π_Ω and the mode of π_ω.
+            takes the mode of π_ω; option terminations and choices stay sampled unless
+            ``greedy_options=True`` (terminate when β > 0.5, pick argmax π_Ω), because the mode
+            of a small β never terminates and can lock a policy into its first option.
+        greedy_options (bool): see ``default_interaction_type``; default ``False``.
 
     With ``K == 1`` this is an ordinary actor: the only option is always active and
     ``option_log_prob`` is 0.
@@ -93,8 +96,10 @@ class OptionActor(TensorDictModuleBase):
         *,
         keys: OptionKeys = OptionKeys(),
         default_interaction_type: ExplorationType = ExplorationType.DETERMINISTIC,
+        greedy_options: bool = False,
     ):
         super().__init__()
+        self.greedy_options = greedy_options
         k = selector.num_options
         if intra_option_policy.num_options != k:
             raise ValueError(
@@ -231,7 +236,7 @@ class OptionActor(TensorDictModuleBase):
         else:
             logits, betas = self._option_heads(*inputs)
             beta_prev = gather_option(betas, prev.clamp(0, self.num_options - 1), -1)
-            if explore:
+            if explore or not self.greedy_options:
                 terminated = is_init | (torch.rand_like(beta_prev) < beta_prev)
                 new_option = D.Categorical(logits=logits).sample()
             else:

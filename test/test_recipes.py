@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from torchrl_oirl.envs.registry import _REGISTRY
-from torchrl_oirl.experts import bundled_experts, save_expert
+from torchrl_oirl.experts import save_expert
 from torchrl_oirl.runs import build_policy, make_training_env
 from torchrl_oirl.runs.curves import mean_curve
 from torchrl_oirl.trainers import load_checkpoint
@@ -149,10 +149,10 @@ def test_oirl_ant_hierarchical(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("recipe", ["oirl_ant_hierarchical", "oirl_locomotion"])
-def test_missing_expert_names_train_expert(recipe, tmp_path, capsys):
+def test_missing_expert_names_train_expert(recipe, tmp_path, capsys, monkeypatch):
     env = {"oirl_ant_hierarchical": ["--tasks", "AntPush"], "oirl_locomotion": ["--envs", "Walker2d"]}[recipe]
-    if env[1] in bundled_experts():
-        pytest.skip(f"{env[1]} has a bundled expert now")
+    # as if nothing were bundled, so the test does not depend on which experts ship
+    monkeypatch.setattr("torchrl_oirl.runs.transfer.bundled_experts", lambda: [])
     with pytest.raises(SystemExit) as err:
         _recipe(recipe).main(["--preset", "smoke", *env, "--run-dir", str(tmp_path / "r")])
     msg = str(err.value)

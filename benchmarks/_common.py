@@ -37,13 +37,13 @@ from torchrl_oirl.trainers import OnPolicyConfig, OnPolicyTrainer  # noqa: E402
 from torchrl_oirl.trainers.on_policy import _seeded, seed_everything  # noqa: E402
 from torchrl_oirl.trainers.oirl_hook import DiscriminatorHook  # noqa: E402
 
-__all__ = ["ROOT", "PACKAGE_ROOT", "package_commit", "machine_state", "git_head", "peak_rss_mb", "set_threads", "command_line", "stand_in_demos", "build_ppoc_trainer",
-           "build_oirl_trainer", "time_iterations", "IterationTimer", "MACHINE_NOTE"]
+__all__ = ["ROOT", "PACKAGE_ROOT", "package_commit", "machine_state", "git_head", "peak_rss_mb", "set_threads",
+           "command_line", "stand_in_demos", "build_ppoc_trainer", "build_oirl_trainer", "time_iterations",
+           "time_callable", "IterationTimer", "TorchRLPPO", "MACHINE_NOTE"]
 
-MACHINE_NOTE = ("2-core machine shared with other jobs: one core was busy with an expert training run for the "
-                "whole session and other sessions' jobs (another expert training, test runs) came and went, so "
-                "every figure is measured on at most one free core, often less; see machine_state for the load "
-                "seen around each measurement. Compare rows of the same run, not absolute figures.")
+MACHINE_NOTE = ("2-core machine shared with other sessions' jobs (expert trainings, test runs) that came and went "
+                "during this session: figures are measured on at most one free core, often less; machine_state "
+                "records the load around each measurement. Compare rows of the same run, not figures across runs.")
 
 
 def machine_state() -> dict[str, Any]:

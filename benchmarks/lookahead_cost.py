@@ -26,6 +26,10 @@ from _common import (ROOT, MACHINE_NOTE, IterationTimer, build_oirl_trainer, com
                      package_commit, peak_rss_mb, set_threads)
 
 
+DETAIL_KEYS = ("phase_s_per_iter", "per_iter_s", "steps_per_s", "lookahead_env_steps_per_iter", "cpu_s_per_iter",
+               "machine_state")
+
+
 def build(args, depth: int, run_dir: str):
     return build_oirl_trainer(
         args.env, args.options, depth, num_envs=args.num_envs, frames_per_batch=args.frames_per_batch,
@@ -114,9 +118,7 @@ def main() -> None:
         "target_ratio": 1.5,
         "target_met": d1 / d0 <= 1.5,
         "demonstrations": rows[0]["demonstrations"],
-        "details": {f"depth{d}": {k: rows[d][k] for k in ("phase_s_per_iter", "per_iter_s", "steps_per_s",
-                                                          "lookahead_env_steps_per_iter", "cpu_s_per_iter", "machine_state")}
-                    for d in rows},
+        "details": {f"depth{d}": {k: rows[d][k] for k in DETAIL_KEYS} for d in rows},
         "peak_rss_mb_process": round(peak_rss_mb(), 1),
         "machine_note": MACHINE_NOTE,
     }

@@ -237,7 +237,8 @@ def main() -> None:
         print(f"\n{env_name}  ({args.frames} steps, seeds {args.seeds})")
         print(f"{'method':<12} {'final return':>20} {'steps/s':>9}")
         for method, r in rows.items():
-            print(f"{method:<12} {r['final_return_mean']:>10.1f} ± {r['final_return_std']:<8.1f} {r['steps_per_s']:>9.0f}")
+            print(f"{method:<12} {r['final_return_mean']:>10.1f} ± {r['final_return_std']:<8.1f} "
+                  f"{r['steps_per_s']:>9.0f}")
     print(f"wrote {out} (+ .csv, .png)")
 
 

@@ -242,8 +242,10 @@ class GaussianIntraOptionPolicy(TensorDictModule):
         """``log π_ω(action|s)`` for every option at once: ``[..., K]`` (one pass, not K)."""
         if not self._fast():
             batch = action.shape[:-1]
-            cols = [self.dist(loc, scale, torch.full(batch, w, dtype=torch.long, device=action.device)).log_prob(action)
-                    for w in range(self.num_options)]
+            cols = []
+            for w in range(self.num_options):
+                opt = torch.full(batch, w, dtype=torch.long, device=action.device)
+                cols.append(self.dist(loc, scale, opt).log_prob(action))
             return torch.stack(cols, -1)
         a = action.unsqueeze(-2)  # [..., 1, A] against [..., K, A]
         if self.distribution == "normal":

@@ -17,6 +17,7 @@ import torch
 
 from torchrl_oirl.cli import parse_config, save_config
 from torchrl_oirl.runs.transfer import (
+    OIRLTrainingConfig,
     MissingExpertError,
     resolve_experts,
     run_transfer_task,
@@ -27,31 +28,17 @@ from torchrl_oirl.runs.transfer import (
 
 
 @dataclass
-class OIRLTransferConfig:
+class OIRLTransferConfig(OIRLTrainingConfig):
     """oIRL on a source body, direct policy transfer to target bodies."""
 
     source_env: str = field(default="Ant", metadata={"help": "env the expert and the learner train on"})
     targets: tuple[str, ...] = field(default=("BigAnt", "AmputatedAnt"), metadata={"help": "transfer envs"})
-    options: tuple[int, ...] = field(default=(1, 2, 4), metadata={"help": "numbers of options (1 = AIRL)"})
-    depth: int = field(default=1, metadata={"help": "recursion depth of the discriminator loss (0 = AIRL per option)"})
     total_frames: int = field(default=61_440, metadata={"help": "environment steps per training run"})
     expert: str = field(default="", metadata={"help": "bundled expert name or .pt path (default: the source env's)"})
-    num_demos: int = field(default=50, metadata={"help": "expert trajectories (paper: 50)"})
-    eval_episodes: int = field(default=10, metadata={"help": "episodes per transfer evaluation (paper: 100)"})
-    lookahead_samples: int = field(default=512, metadata={"help": "transitions expanded by the lookahead (0 = all)"})
-    disc_steps: int = field(default=1, metadata={"help": "discriminator updates per batch"})
-    deliberation_cost: float = field(default=0.1, metadata={"help": "PPOC deliberation cost ξ"})
     reward_transfer_frames: int = field(default=0, metadata={"help": "if > 0: also retrain PPO on the learned reward"})
     ground_truth_frames: int = field(default=0, metadata={"help": "if > 0: the ground-truth row is PPO trained on "
                                                                   "each target's reward (paper: 2M steps)"})
-    seed: int = field(default=0, metadata={"help": "seed"})
-    device: str = field(default="cpu", metadata={"help": "device of the networks"})
-    logger: str = field(default="csv", metadata={"help": "csv | wandb | none"})
-    collector: str = field(default="single", metadata={"help": "single | multisync | ray"})
-    num_workers: int = field(default=2, metadata={"help": "collector workers for multisync/ray"})
     run_dir: str = field(default="runs/oirl_ant", metadata={"help": "where runs, checkpoints and results go"})
-    threads: int = field(default=1, metadata={"help": "torch threads"})
-    progress: bool = field(default=True, metadata={"help": "progress bars"})
 
     def validate(self) -> None:
         validate_training_fields(self)

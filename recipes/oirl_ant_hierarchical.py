@@ -21,6 +21,7 @@ import torch
 
 from torchrl_oirl.cli import parse_config, save_config
 from torchrl_oirl.runs.transfer import (
+    OIRLTrainingConfig,
     MissingExpertError,
     resolve_experts,
     run_transfer_task,
@@ -34,34 +35,20 @@ BODIES = ("Big", "Amputated")
 
 
 @dataclass
-class OIRLAntHierarchicalConfig:
+class OIRLAntHierarchicalConfig(OIRLTrainingConfig):
     """oIRL on the hierarchical Ant tasks with the normal body, direct policy transfer to other bodies."""
 
     tasks: tuple[str, ...] = field(default=TASKS, metadata={"help": f"source tasks (normal Ant), from {list(TASKS)}"})
     bodies: tuple[str, ...] = field(default=BODIES, metadata={
         "help": f"target bodies, from {list(BODIES)}: each task is evaluated as <body><task>"})
-    options: tuple[int, ...] = field(default=(1, 2, 4), metadata={"help": "numbers of options (1 = AIRL)"})
-    depth: int = field(default=1, metadata={"help": "recursion depth of the discriminator loss (0 = AIRL per option)"})
     total_frames: int = field(default=61_440, metadata={"help": "environment steps per training run"})
     expert: tuple[str, ...] = field(default=(), metadata={
         "help": "one expert .pt per task, in the order of --tasks (none is bundled: see recipes/train_expert.py)"})
-    num_demos: int = field(default=50, metadata={"help": "expert trajectories (paper: 50)"})
-    eval_episodes: int = field(default=10, metadata={"help": "episodes per transfer evaluation (paper: 100)"})
-    lookahead_samples: int = field(default=512, metadata={"help": "transitions expanded by the lookahead (0 = all)"})
-    disc_steps: int = field(default=1, metadata={"help": "discriminator updates per batch"})
-    deliberation_cost: float = field(default=0.1, metadata={"help": "PPOC deliberation cost ξ"})
     ground_truth_frames: int = field(default=0, metadata={
         "help": "if > 0: the ground-truth row, PPO trained this many steps on each target's own reward"})
     reward_transfer_frames: int = field(default=0, metadata={"help": "if > 0: also retrain PPO on the learned reward"})
-    seed: int = field(default=0, metadata={"help": "seed"})
-    device: str = field(default="cpu", metadata={"help": "device of the networks"})
-    logger: str = field(default="csv", metadata={"help": "csv | wandb | none"})
-    collector: str = field(default="single", metadata={"help": "single | multisync | ray"})
-    num_workers: int = field(default=2, metadata={"help": "collector workers for multisync/ray"})
     run_dir: str = field(default="runs/oirl_ant_hierarchical",
                          metadata={"help": "where runs, checkpoints and results go"})
-    threads: int = field(default=1, metadata={"help": "torch threads"})
-    progress: bool = field(default=True, metadata={"help": "progress bars"})
 
     def validate(self) -> None:
         validate_training_fields(self)

@@ -26,6 +26,7 @@ from torchrl_oirl.runs.curves import mean_curve, plot_curve_panels
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations
 from torchrl_oirl.runs.report import format_table, plot_option_usage, write_json, write_table_csv
 from torchrl_oirl.runs.transfer import (
+    OIRLTrainingConfig,
     EXPERT_ROW,
     MissingExpertError,
     log_plots,
@@ -45,33 +46,19 @@ CURVES = {
 
 
 @dataclass
-class OIRLLocomotionConfig:
+class OIRLLocomotionConfig(OIRLTrainingConfig):
     """AIRL vs oIRL learning curves on the locomotion benchmarks (no transfer)."""
 
     envs: tuple[str, ...] = field(default=("Ant", "HalfCheetah", "Walker2d"), metadata={"help": "benchmark envs"})
-    options: tuple[int, ...] = field(default=(1, 2, 4), metadata={"help": "numbers of options (1 = AIRL)"})
     num_seeds: int = field(default=1, metadata={"help": "training seeds per method: seed, seed+1, ... (paper: 10)"})
-    depth: int = field(default=1, metadata={"help": "recursion depth of the discriminator loss (0 = AIRL per option)"})
     total_frames: int = field(default=61_440, metadata={"help": "environment steps per training run"})
     expert: tuple[str, ...] = field(default=(), metadata={
         "help": "one bundled expert name or .pt path per env (default: the bundled expert of each env)"})
-    num_demos: int = field(default=50, metadata={"help": "expert trajectories (paper: 50)"})
-    eval_episodes: int = field(default=10, metadata={"help": "episodes of the final evaluation of each run"})
     eval_every: int = field(default=5, metadata={
         "help": "iterations between deterministic evaluations (0 = at the end)"})
     curve: str = field(default="train/episode_return", metadata={
         "help": f"metric of the learning curves: {list(CURVES)}"})
-    lookahead_samples: int = field(default=512, metadata={"help": "transitions expanded by the lookahead (0 = all)"})
-    disc_steps: int = field(default=1, metadata={"help": "discriminator updates per batch"})
-    deliberation_cost: float = field(default=0.1, metadata={"help": "PPOC deliberation cost ξ"})
-    seed: int = field(default=0, metadata={"help": "seed of the demonstrations and the first training run"})
-    device: str = field(default="cpu", metadata={"help": "device of the networks"})
-    logger: str = field(default="csv", metadata={"help": "csv | wandb | none"})
-    collector: str = field(default="single", metadata={"help": "single | multisync | ray"})
-    num_workers: int = field(default=2, metadata={"help": "collector workers for multisync/ray"})
     run_dir: str = field(default="runs/oirl_locomotion", metadata={"help": "where runs, checkpoints and results go"})
-    threads: int = field(default=1, metadata={"help": "torch threads"})
-    progress: bool = field(default=True, metadata={"help": "progress bars"})
 
     def validate(self) -> None:
         validate_training_fields(self)

@@ -21,6 +21,7 @@ import torch
 
 from torchrl_oirl.cli import parse_config, save_config
 from torchrl_oirl.runs.transfer import (
+    OIRLTrainingConfig,
     MissingExpertError,
     resolve_experts,
     run_transfer_task,
@@ -37,32 +38,18 @@ TASKS = {
 
 
 @dataclass
-class OIRLMiniGridConfig:
+class OIRLMiniGridConfig(OIRLTrainingConfig):
     """oIRL on the MiniGrid training mazes, direct policy transfer to the changed mazes."""
 
     tasks: tuple[str, ...] = field(default=("LavaCrossing", "FlowerMaze"),
                                    metadata={"help": f"transfer tasks, from {sorted(TASKS)}"})
-    options: tuple[int, ...] = field(default=(1, 2, 4), metadata={"help": "numbers of options (1 = AIRL)"})
-    depth: int = field(default=1, metadata={"help": "recursion depth of the discriminator loss (0 = AIRL per option)"})
     total_frames: int = field(default=100_352, metadata={"help": "environment steps per training run"})
     expert: tuple[str, ...] = field(default=(), metadata={
         "help": "one bundled expert name or .pt path per task (default: the bundled expert of each source maze)"})
-    num_demos: int = field(default=50, metadata={"help": "expert trajectories (paper: 50)"})
-    eval_episodes: int = field(default=10, metadata={"help": "episodes per transfer evaluation (paper: 10)"})
-    lookahead_samples: int = field(default=512, metadata={"help": "transitions expanded by the lookahead (0 = all)"})
-    disc_steps: int = field(default=1, metadata={"help": "discriminator updates per batch"})
-    deliberation_cost: float = field(default=0.1, metadata={"help": "PPOC deliberation cost ξ"})
     ground_truth_frames: int = field(default=0, metadata={
         "help": "if > 0: the ground-truth row, PPO trained this many steps on each target maze's own reward"})
     reward_transfer_frames: int = field(default=0, metadata={"help": "if > 0: also retrain PPO on the learned reward"})
-    seed: int = field(default=0, metadata={"help": "seed"})
-    device: str = field(default="cpu", metadata={"help": "device of the networks"})
-    logger: str = field(default="csv", metadata={"help": "csv | wandb | none"})
-    collector: str = field(default="single", metadata={"help": "single | multisync | ray"})
-    num_workers: int = field(default=2, metadata={"help": "collector workers for multisync/ray"})
     run_dir: str = field(default="runs/oirl_minigrid", metadata={"help": "where runs, checkpoints and results go"})
-    threads: int = field(default=1, metadata={"help": "torch threads"})
-    progress: bool = field(default=True, metadata={"help": "progress bars"})
 
     def validate(self) -> None:
         validate_training_fields(self)

@@ -22,7 +22,7 @@ import os
 import shlex
 import sys
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -41,7 +41,7 @@ from torchrl_oirl.runs.report import (
 )
 from torchrl_oirl.trainers import OnPolicyTrainer
 
-__all__ = ["TRAIN_FIELDS", "MissingExpertError", "method_name", "EXPERT_ROW", "GROUND_TRUTH_ROW",
+__all__ = ["OIRLTrainingConfig", "TRAIN_FIELDS", "MissingExpertError", "method_name", "EXPERT_ROW", "GROUND_TRUTH_ROW",
            "validate_training_fields", "resolve_experts", "train_and_evaluate", "train_ground_truth",
            "run_transfer_task", "write_transfer_report", "log_metrics", "log_plots", "recipe_command",
            "sweep_run_dir"]
@@ -52,6 +52,27 @@ TRAIN_FIELDS = ("options", "depth", "total_frames", "num_demos", "eval_episodes"
 
 EXPERT_ROW = "Expert (source policy)"
 GROUND_TRUTH_ROW = "Ground truth (PPO on target)"
+
+
+@dataclass
+class OIRLTrainingConfig:
+    """The settings every oIRL recipe shares; each recipe's config adds its envs, budget and run dir."""
+
+    options: tuple[int, ...] = field(default=(1, 2, 4), metadata={"help": "numbers of options (1 = AIRL)"})
+    depth: int = field(default=1, metadata={"help": "recursion depth of the discriminator loss (0 = AIRL per option)"})
+    num_demos: int = field(default=50, metadata={"help": "expert trajectories (paper: 50)"})
+    eval_episodes: int = field(default=10, metadata={"help": "episodes per transfer evaluation (paper: 100 on "
+                                                             "MuJoCo, 10 on MiniGrid)"})
+    lookahead_samples: int = field(default=512, metadata={"help": "transitions expanded by the lookahead (0 = all)"})
+    disc_steps: int = field(default=1, metadata={"help": "discriminator updates per batch"})
+    deliberation_cost: float = field(default=0.1, metadata={"help": "PPOC deliberation cost ξ"})
+    seed: int = field(default=0, metadata={"help": "seed"})
+    device: str = field(default="cpu", metadata={"help": "device of the networks"})
+    logger: str = field(default="csv", metadata={"help": "csv | wandb | none"})
+    collector: str = field(default="single", metadata={"help": "single | multisync | ray"})
+    num_workers: int = field(default=2, metadata={"help": "collector workers for multisync/ray"})
+    threads: int = field(default=1, metadata={"help": "torch threads"})
+    progress: bool = field(default=True, metadata={"help": "progress bars"})
 
 
 class MissingExpertError(FileNotFoundError):

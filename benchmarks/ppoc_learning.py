@@ -25,6 +25,15 @@ Defaults are the issue's budget (HalfCheetah, 500k steps, 2 seeds)::
     .venv/bin/python benchmarks/ppoc_learning.py --envs Ant --seeds 0 --out results/ppoc_learning_ant.json
     .venv/bin/python benchmarks/ppoc_learning.py --envs LavaCrossing-M --seeds 0 --frames 200000 --out ...
 
+Every finished (env, method, seed) run is stored under ``--run-cache`` (default
+``runs/ppoc_learning/``) with its budget and commit, and reused by a later invocation with the
+same budget: an interrupted benchmark resumes at run granularity, and the runs can be spread over
+several processes (one per core) and merged by a final invocation with all envs and methods::
+
+    .venv/bin/python benchmarks/ppoc_learning.py --methods torchrl_ppo K1 &   # core 1
+    .venv/bin/python benchmarks/ppoc_learning.py --methods K2 K4 &            # core 2
+    wait; .venv/bin/python benchmarks/ppoc_learning.py                        # merge -> results/
+
 A reduced budget (what fits on one core in ~25 minutes)::
 
     .venv/bin/python benchmarks/ppoc_learning.py --frames 100000 --seeds 0 --out results/ppoc_learning_reduced.json
@@ -120,6 +129,47 @@ def run_torchrl_ppo(env_name: str, seed: int, args) -> dict:
             "lr": d.lr}
 
 
+def _cache_key(env_name: str, method: str, seed: int, args) -> dict:
+    """What a cached run must match to be reused: the budget that shapes its curve."""
+    return {"env": env_name, "method": method, "seed": seed, "frames": args.frames, "num_envs": args.num_envs,
+            "eval_every": args.eval_every, "eval_episodes": args.eval_episodes, "threads": args.threads}
+
+
+def load_cached_run(path: Path, key: dict) -> dict | None:
+    if not path.exists():
+        return None
+    try:
+        stored = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise SystemExit(f"corrupt cached run {path} ({err}); delete it to rerun that training") from err
+    if stored.get("key") != key:
+        print(f"    cached run {path} has another budget ({stored.get('key')}); rerunning", flush=True)
+        return None
+    return stored["run"]
+
+
+def store_run(path: Path, key: dict, run: dict, meta: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"key": key, "command": meta["command"], "commit": meta["commit"],
+                               "code": meta["code"], "run": run}) + "\n")
+    tmp.replace(path)  # atomic: a killed process never leaves a half-written run behind
+
+
+def parse_env_overrides(items: list[str], flag: str, example: str) -> dict[str, list[int]]:
+    """``["Ant=0", "LavaCrossing-M=0,1"]`` → ``{"Ant": [0], "LavaCrossing-M": [0, 1]}``."""
+    out = {}
+    for item in items:
+        env, sep, values = item.partition("=")
+        try:
+            if not sep or not env:
+                raise ValueError
+            out[env] = [int(v) for v in values.split(",")]
+        except ValueError:
+            raise SystemExit(f"{flag} expects ENV=INT[,INT...], e.g. {example}; got {item!r}") from None
+    return out
+
+
 def summarise(runs: dict[int, dict]) -> dict:
     seeds = sorted(runs)
     means = [statistics.fmean(runs[s]["final_returns"]) for s in seeds]
@@ -129,7 +179,7 @@ def summarise(runs: dict[int, dict]) -> dict:
     return {"steps": runs[seeds[0]]["frames"], "seeds": seeds,
             "final_return_mean": statistics.fmean(means),
             "final_return_std": statistics.pstdev(pooled) if len(pooled) > 1 else 0.0,
-            "seed_means": means, "final_episodes_per_seed": len(runs[seeds[0]]["final_returns"]),
+            "seed_means": means, "commits": sorted({str(runs[s].get("commit")) for s in seeds}), "final_episodes_per_seed": len(runs[seeds[0]]["final_returns"]),
             "steps_per_s": frames / wall, "wall_s": wall,
             "minibatch_size": runs[seeds[0]]["minibatch_size"], "epochs": runs[seeds[0]]["epochs"],
             "lr": runs[seeds[0]]["lr"], "machine_state": {s: runs[s]["machine_state"] for s in seeds},
@@ -184,6 +234,12 @@ def main() -> None:
     p.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     p.add_argument("--frames", type=int, default=500_000, help="environment steps per training run")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    p.add_argument("--env-seeds", nargs="*", default=[], metavar="ENV=S[,S]",
+                   help="per-env seeds overriding --seeds, e.g. Ant=0 (the issue's budget: 1 seed for Ant)")
+    p.add_argument("--env-frames", nargs="*", default=[], metavar="ENV=N",
+                   help="per-env training steps overriding --frames, e.g. LavaCrossing-M=200000")
+    p.add_argument("--run-cache", default=str(ROOT / "runs" / "ppoc_learning"),
+                   help="directory of finished runs, reused when their budget matches ('' disables)")
     p.add_argument("--num-envs", type=int, default=0, help="collector envs (0 = family default, 8)")
     p.add_argument("--eval-every", type=int, default=10, help="iterations between evaluations")
     p.add_argument("--eval-episodes", type=int, default=10)
@@ -191,10 +247,19 @@ def main() -> None:
     p.add_argument("--budget-note", default="", help="free text stored in the JSON (e.g. a reduced budget)")
     p.add_argument("--out", default=str(ROOT / "results" / "ppoc_learning.json"))
     args = p.parse_args()
+    env_seeds = parse_env_overrides(args.env_seeds, "--env-seeds", "Ant=0")
+    env_frames = {e: v[0] for e, v in parse_env_overrides(args.env_frames, "--env-frames",
+                                                          "LavaCrossing-M=200000").items()}
+    for flag, table in (("--env-seeds", env_seeds), ("--env-frames", env_frames)):
+        unknown = set(table) - set(args.envs)
+        if unknown:
+            raise SystemExit(f"{flag} names envs not in --envs: {sorted(unknown)}")
     set_threads(args.threads)
     out = Path(args.out)
     meta = {"command": command_line(), "commit": git_head(), "code": package_commit(), "threads": args.threads,
-            "budget": {"frames_per_run": args.frames, "seeds": args.seeds, "envs": args.envs,
+            "budget": {"frames_per_run": {e: env_frames.get(e, args.frames) for e in args.envs},
+                       "seeds": {e: env_seeds.get(e, args.seeds) for e in args.envs},
+                       "envs": args.envs,
                        "eval_every_iterations": args.eval_every, "eval_episodes": args.eval_episodes,
                        "note": args.budget_note or ("the issue's budget" if args.frames >= 500_000 else
                                                     "reduced budget")},
@@ -207,18 +272,29 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for env_name in args.envs:
             results[env_name] = {}
+            env_args = argparse.Namespace(**{**vars(args), "frames": env_frames.get(env_name, args.frames)})
             for method in args.methods:
                 runs = {}
-                for seed in args.seeds:
-                    torch.manual_seed(seed)
-                    print(f"[{time.strftime('%H:%M:%S')}] {env_name} {method} seed {seed}: {args.frames} steps",
-                          flush=True)
-                    start = machine_state()
-                    if method == "torchrl_ppo":
-                        run = run_torchrl_ppo(env_name, seed, args)
+                for seed in env_seeds.get(env_name, args.seeds):
+                    key = _cache_key(env_name, method, seed, env_args)
+                    cache = Path(args.run_cache) / f"{env_name}-{method}-s{seed}.json" if args.run_cache else None
+                    run = load_cached_run(cache, key) if cache else None
+                    if run is not None:
+                        print(f"[{time.strftime('%H:%M:%S')}] {env_name} {method} seed {seed}: cached ({cache})",
+                              flush=True)
                     else:
-                        run = run_ppoc(env_name, int(method[1:]), seed, args, tmp)
-                    run["machine_state"] = {"start": start, "end": machine_state()}
+                        torch.manual_seed(seed)
+                        print(f"[{time.strftime('%H:%M:%S')}] {env_name} {method} seed {seed}: {env_args.frames} steps",
+                              flush=True)
+                        start = machine_state()
+                        if method == "torchrl_ppo":
+                            run = run_torchrl_ppo(env_name, seed, env_args)
+                        else:
+                            run = run_ppoc(env_name, int(method[1:]), seed, env_args, tmp)
+                        run["machine_state"] = {"start": start, "end": machine_state()}
+                        run["commit"] = meta["code"]
+                        if cache:
+                            store_run(cache, key, run, meta)
                     runs[seed] = run
                     for c in run["curve"]:
                         curves.append({"env": env_name, "method": method, "seed": seed, "kind": "eval",
@@ -234,7 +310,8 @@ def main() -> None:
                 write_outputs(out, results, curves, meta)  # partial results survive an interrupted run
     write_outputs(out, results, curves, meta)
     for env_name, rows in results.items():
-        print(f"\n{env_name}  ({args.frames} steps, seeds {args.seeds})")
+        print(f"\n{env_name}  ({env_frames.get(env_name, args.frames)} steps, "
+              f"seeds {env_seeds.get(env_name, args.seeds)})")
         print(f"{'method':<12} {'final return':>20} {'steps/s':>9}")
         for method, r in rows.items():
             print(f"{method:<12} {r['final_return_mean']:>10.1f} ± {r['final_return_std']:<8.1f} "

@@ -38,7 +38,7 @@ from torchrl_oirl.trainers.on_policy import _seeded, seed_everything  # noqa: E4
 from torchrl_oirl.trainers.oirl_hook import DiscriminatorHook  # noqa: E402
 
 __all__ = ["ROOT", "PACKAGE_ROOT", "package_commit", "machine_state", "git_head", "peak_rss_mb", "set_threads",
-           "command_line", "stand_in_demos", "build_ppoc_trainer", "build_oirl_trainer", "time_iterations",
+           "command_line", "resolve_lookahead_samples", "stand_in_demos", "build_ppoc_trainer", "build_oirl_trainer", "time_iterations",
            "time_callable", "IterationTimer", "TorchRLPPO", "MACHINE_NOTE"]
 
 MACHINE_NOTE = ("2-core machine shared with other sessions' jobs (expert trainings, test runs) that came and went "
@@ -105,6 +105,18 @@ def command_line() -> str:
     script = os.path.relpath(os.path.abspath(sys.argv[0]), ROOT)
     args = [os.path.relpath(os.path.abspath(a), ROOT) if os.path.exists(a) and os.sep in a else a for a in sys.argv[1:]]
     return " ".join(shlex.quote(x) for x in [os.path.relpath(sys.executable, ROOT), script, *args])
+
+
+def resolve_lookahead_samples(value: int | None) -> int | None:
+    """``--lookahead-samples`` of the oIRL benchmarks: ``None`` → the recipes' setting
+    (``OIRLTrainingConfig.lookahead_samples``), ``0`` → ``None`` (expand every transition)."""
+    if value is None:
+        from dataclasses import fields
+
+        from torchrl_oirl.runs.transfer import OIRLTrainingConfig
+
+        value = next(f.default for f in fields(OIRLTrainingConfig) if f.name == "lookahead_samples")
+    return value or None
 
 
 def _config(total_frames: int, frames_per_batch: int, epochs: int, minibatch_size: int | None, seed: int,

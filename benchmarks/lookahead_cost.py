@@ -23,7 +23,7 @@ import tempfile
 from pathlib import Path
 
 from _common import (ROOT, MACHINE_NOTE, IterationTimer, build_oirl_trainer, command_line, git_head, machine_state,
-                     package_commit, peak_rss_mb, set_threads)
+                     package_commit, peak_rss_mb, resolve_lookahead_samples, set_threads)
 
 
 DETAIL_KEYS = ("phase_s_per_iter", "per_iter_s", "steps_per_s", "lookahead_env_steps_per_iter", "cpu_s_per_iter",
@@ -34,7 +34,7 @@ def build(args, depth: int, run_dir: str):
     return build_oirl_trainer(
         args.env, args.options, depth, num_envs=args.num_envs, frames_per_batch=args.frames_per_batch,
         epochs=args.epochs, minibatch_size=args.minibatch_size, seed=args.seed, run_dir=run_dir,
-        lookahead_samples=args.lookahead_samples, disc_steps=args.disc_steps,
+        lookahead_samples=resolve_lookahead_samples(args.lookahead_samples), disc_steps=args.disc_steps,
     )
 
 
@@ -78,7 +78,7 @@ def main() -> None:
     p.add_argument("--epochs", type=int, default=10)
     p.add_argument("--minibatch-size", type=int, default=None,
                    help="default None = train_oirl's (paper table: 32 for K>1)")
-    p.add_argument("--lookahead-samples", type=int, default=None, help="None = expand every generated transition")
+    p.add_argument("--lookahead-samples", type=int, default=None, help="expanded transitions (default: the recipes' setting, 512; 0 = all)")
     p.add_argument("--disc-steps", type=int, default=1)
     p.add_argument("--iterations", type=int, default=3)
     p.add_argument("--warmup", type=int, default=1)
@@ -107,7 +107,7 @@ def main() -> None:
         "commit": git_head(), "code": package_commit(),
         "command": command_line(),
         "threads": args.threads,
-        "lookahead_samples": args.lookahead_samples,
+        "lookahead_samples": resolve_lookahead_samples(args.lookahead_samples) or "all",
         "num_envs": args.num_envs,
         "frames_per_batch": args.frames_per_batch,
         "epochs": args.epochs,

@@ -15,7 +15,11 @@ after one warm-up iteration:
 * ``ppoc_k1`` / ``ppoc_k2`` / ``ppoc_k4``: our ``PPOCLoss`` in ``OnPolicyTrainer``;
 * ``oirl_k4_depth0`` / ``oirl_k4_depth1``: one full oIRL iteration (collect → discriminator step
   with ``RecursiveDiscriminatorLoss`` → relabel → PPOC epochs), built as ``train_oirl`` does,
-  with stand-in demonstrations (a rollout of the policy itself).
+  with stand-in demonstrations (a rollout of the policy itself), and the recipes' lookahead
+  setting (``OIRLTrainingConfig.lookahead_samples``: 512 of the 2048 generated transitions
+  expanded, an unbiased estimate of the recursive term; ``--lookahead-samples`` overrides it);
+  ``oirl_k4_depth1_all_roots`` expands every generated transition (2 × 2048 env steps per
+  iteration with K > 1: both termination branches of every root).
 
 Usage::
 
@@ -37,11 +41,11 @@ import time
 from pathlib import Path
 
 from _common import (ROOT, MACHINE_NOTE, command_line, git_head, machine_state, package_commit, peak_rss_mb,
-                     set_threads)
+                     resolve_lookahead_samples, set_threads)
 
 ROWS = ("raw_env", "torchrl_ppo", "sb3_ppo", "sb3_ppo_1env", "ppoc_k1", "ppoc_k2", "ppoc_k4",
-        "oirl_k4_depth0", "oirl_k4_depth1")
-PACKAGE_ROWS = ("ppoc_k1", "ppoc_k2", "ppoc_k4", "oirl_k4_depth0", "oirl_k4_depth1")
+        "oirl_k4_depth0", "oirl_k4_depth1", "oirl_k4_depth1_all_roots")
+PACKAGE_ROWS = ("ppoc_k1", "ppoc_k2", "ppoc_k4", "oirl_k4_depth0", "oirl_k4_depth1", "oirl_k4_depth1_all_roots")
 GYM_IDS = {"Ant": "Ant-v5", "HalfCheetah": "HalfCheetah-v5", "Walker2d": "Walker2d-v5",
            "LavaCrossing-M": "MiniGrid-LavaCrossingS9N1-v0"}
 
@@ -138,14 +142,15 @@ def row_ppoc(args, k: int) -> dict:
         return time_iterations(trainer, warmup=1, seconds=args.seconds)
 
 
-def row_oirl(args, depth: int) -> dict:
+def row_oirl(args, depth: int, all_roots: bool = False) -> dict:
     from _common import build_oirl_trainer, time_iterations
 
+    samples = resolve_lookahead_samples(args.lookahead_samples)
     with tempfile.TemporaryDirectory() as tmp:
         trainer, info = build_oirl_trainer(args.env, 4, depth, num_envs=args.num_envs,
                                            frames_per_batch=args.frames_per_batch, epochs=args.epochs,
                                            minibatch_size=args.minibatch_size, run_dir=tmp,
-                                           lookahead_samples=args.lookahead_samples)
+                                           lookahead_samples=None if all_roots else samples)
         res = time_iterations(trainer, warmup=1, seconds=args.seconds)
         res.update(info)
         return res
@@ -166,6 +171,8 @@ def run_row(args) -> dict:
         res = row_sb3(args, 1)
     elif name.startswith("ppoc_k"):
         res = row_ppoc(args, int(name[len("ppoc_k"):]))
+    elif name == "oirl_k4_depth1_all_roots":
+        res = row_oirl(args, 1, all_roots=True)
     elif name.startswith("oirl_k4_depth"):
         res = row_oirl(args, int(name[len("oirl_k4_depth"):]))
     else:
@@ -187,7 +194,8 @@ def main() -> None:
     p.add_argument("--frames-per-batch", type=int, default=2048)
     p.add_argument("--epochs", type=int, default=10)
     p.add_argument("--minibatch-size", type=int, default=64)
-    p.add_argument("--lookahead-samples", type=int, default=None)
+    p.add_argument("--lookahead-samples", type=int, default=None,
+                   help="generated transitions the oirl rows expand (default: the recipes' setting; 0 = all)")
     p.add_argument("--repeats", type=int, default=2, help="rounds over all rows (order alternates); median reported")
     p.add_argument("--baseline-root", default="",
                    help="also run the package rows against this copy of the package (before/after, same run)")
@@ -306,7 +314,10 @@ def main() -> None:
         "settings": {"frames_per_batch": args.frames_per_batch, "epochs": args.epochs,
                      "minibatch_size": args.minibatch_size, "networks": "2x64 tanh (policy, critic, option heads)",
                      "num_envs_per_process": args.num_envs, "seconds_per_row": args.seconds,
-                     "warmup_iterations": 1, "lookahead_samples": args.lookahead_samples,
+                     "warmup_iterations": 1,
+                     "lookahead_samples": args.lookahead_samples if args.lookahead_samples is not None
+                     else f"{resolve_lookahead_samples(None)} (the recipes' OIRLTrainingConfig default); "
+                          "oirl_k4_depth1_all_roots: all",
                      "repeats": args.repeats, "statistic": "median over rounds of each row's steps/s",
                      "cpu_columns": "steps_per_cpu_s = frames / process CPU seconds (time.process_time) of the "
                                     "same timed iterations: less sensitive to other jobs on the machine than "

@@ -248,6 +248,32 @@ def test_lookahead_exactness_gridworld():
     assert torch.equal(out["sim_state"], orig["sim_state"])
 
 
+def test_lookahead_env_cache_is_bounded_and_results_unchanged():
+    env = GridWorldEnv(num_envs=11, seed=4)
+    td = env.reset()
+    td["action"] = torch.randint(0, 4, (11,))
+    stored = env.step(td)["next"].clone()
+    follow = torch.randint(0, 4, (11,))
+    closed = []
+
+    def fn(n):
+        e = GridWorldEnv(num_envs=n)
+        e.close = lambda raise_if_closed=True, e=e: closed.append(e.batch_size[0])
+        return e
+
+    look = EnvLookahead(fn, ["observation"], pad_to=4, max_cached_envs=2)
+    full = look.step(stored, follow)
+    for n in (3, 7, 11, 3):  # padded sizes (12,) 4, 8, 12, 4: the least recently used is dropped
+        out = look.step(stored[:n], follow[:n])
+        assert torch.equal(out["sim_state"], full["sim_state"][:n])
+        assert torch.equal(out["observation"], full["observation"][:n])
+    assert sorted(look._envs) == [4, 12] and closed == [12, 4, 8]
+    look.close()
+    assert not look._envs and sorted(closed) == [4, 4, 8, 12, 12]
+    with pytest.raises(ValueError, match="max_cached_envs"):
+        EnvLookahead(fn, ["observation"], max_cached_envs=0)
+
+
 def test_bad_loss_config_and_inputs():
     actor = tabular_actor(2, torch.zeros(2, N_CELLS, 4))
     disc = OptionAIRLDiscriminator(N_CELLS, 2)

@@ -1,6 +1,7 @@
 """The recursive per-option AIRL discriminator loss (oIRL, Algorithm 1, lines 4–13)."""
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -24,22 +25,30 @@ class EnvLookahead:
 
     ``env_fn(num_envs)`` builds an env supporting ``reset(td, set_state=True)`` whose
     ``state_keys`` (e.g. ``("sim_state", "step_count")``) are what the collector stored.
-    Envs are cached per padded size, so each lookahead level is one batched
-    ``reset(set_state=True)`` + one batched ``step``, never a Python loop per sample.
+    Envs are built per padded size (a multiple of ``pad_to``) and the ``max_cached_envs`` most
+    recently used are kept, so each lookahead level is one batched ``reset(set_state=True)`` +
+    one batched ``step``, never a Python loop per sample, and memory stays bounded when the
+    number of live branches varies between calls (each env holds one simulator per row).
     The collector's envs are never touched.
     """
 
-    def __init__(self, env_fn: Callable[[int], EnvBase], observation_keys: Sequence[NestedKey], pad_to: int = 64):
+    def __init__(self, env_fn: Callable[[int], EnvBase], observation_keys: Sequence[NestedKey], pad_to: int = 64,
+                 max_cached_envs: int = 2):
+        if pad_to < 1 or max_cached_envs < 1:
+            raise ValueError(f"pad_to and max_cached_envs must be >= 1, got {pad_to} and {max_cached_envs}.")
         self.env_fn = env_fn
         self.observation_keys = list(observation_keys)
         self.pad_to = pad_to
-        self._envs: dict[int, EnvBase] = {}
+        self.max_cached_envs = max_cached_envs
+        self._envs: OrderedDict[int, EnvBase] = OrderedDict()
         self.state_keys: list[NestedKey] | None = None
         self.steps_taken = 0
 
     def _env(self, n: int) -> EnvBase:
         size = -(-n // self.pad_to) * self.pad_to
-        if size not in self._envs:
+        if size in self._envs:
+            self._envs.move_to_end(size)
+        else:
             env = self.env_fn(size)
             if not getattr(env, "_supports_set_state", False):
                 raise TypeError(
@@ -53,7 +62,15 @@ class EnvLookahead:
                 raise AttributeError(f"The lookahead env {type(env).__name__} does not declare its state_keys.")
             self.state_keys = list(keys)
             self._envs[size] = env
+            while len(self._envs) > self.max_cached_envs:
+                _, evicted = self._envs.popitem(last=False)
+                evicted.close(raise_if_closed=False)
         return self._envs[size]
+
+    def close(self) -> None:
+        for env in self._envs.values():
+            env.close(raise_if_closed=False)
+        self._envs.clear()
 
     def state_keys_for(self) -> list[NestedKey]:
         if self.state_keys is None:

@@ -15,11 +15,11 @@ from dataclasses import dataclass, field
 
 import torch
 
-from torchrl_oirl.cli import parse_config, save_config
+from torchrl_oirl.cli import save_config
 from torchrl_oirl.runs.transfer import (
     OIRLTrainingConfig,
-    MissingExpertError,
     resolve_experts,
+    run_recipe,
     run_transfer_task,
     sweep_run_dir,
     validate_training_fields,
@@ -67,11 +67,7 @@ def run(cfg: OIRLTransferConfig) -> dict:
 
 
 def main(argv=None) -> dict:
-    cfg = parse_config(OIRLTransferConfig, argv, presets=PRESETS)
-    try:
-        return run(cfg)
-    except MissingExpertError as err:
-        raise SystemExit(f"error: {err}") from None
+    return run_recipe(OIRLTransferConfig, run, argv, presets=PRESETS)
 
 
 if __name__ == "__main__":

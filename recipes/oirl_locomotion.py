@@ -20,19 +20,19 @@ from dataclasses import asdict, dataclass, field
 
 import torch
 
-from torchrl_oirl.cli import parse_config, save_config
+from torchrl_oirl.cli import save_config
 from torchrl_oirl.runs import git_commit
 from torchrl_oirl.runs.curves import mean_curve, plot_curve_panels
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations
 from torchrl_oirl.runs.report import format_table, plot_option_usage, write_json, write_table_csv
 from torchrl_oirl.runs.transfer import (
-    OIRLTrainingConfig,
     EXPERT_ROW,
-    MissingExpertError,
+    OIRLTrainingConfig,
     log_plots,
     method_name,
     recipe_command,
     resolve_experts,
+    run_recipe,
     sweep_run_dir,
     train_and_evaluate,
     validate_training_fields,
@@ -144,11 +144,7 @@ def run(cfg: OIRLLocomotionConfig) -> dict:
 
 
 def main(argv=None) -> dict:
-    cfg = parse_config(OIRLLocomotionConfig, argv, presets=PRESETS)
-    try:
-        return run(cfg)
-    except MissingExpertError as err:
-        raise SystemExit(f"error: {err}") from None
+    return run_recipe(OIRLLocomotionConfig, run, argv, presets=PRESETS)
 
 
 if __name__ == "__main__":

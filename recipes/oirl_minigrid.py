@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 
 import torch
 
-from torchrl_oirl.cli import parse_config, save_config
+from torchrl_oirl.cli import save_config
 from torchrl_oirl.runs.transfer import (
     OIRLTrainingConfig,
-    MissingExpertError,
     resolve_experts,
+    run_recipe,
     run_transfer_task,
     sweep_run_dir,
     validate_training_fields,
@@ -85,11 +85,7 @@ def run(cfg: OIRLMiniGridConfig) -> dict:
 
 
 def main(argv=None) -> dict:
-    cfg = parse_config(OIRLMiniGridConfig, argv, presets=PRESETS)
-    try:
-        return run(cfg)
-    except MissingExpertError as err:
-        raise SystemExit(f"error: {err}") from None
+    return run_recipe(OIRLMiniGridConfig, run, argv, presets=PRESETS)
 
 
 if __name__ == "__main__":

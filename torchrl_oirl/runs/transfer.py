@@ -24,7 +24,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from torchrl_oirl.experts import bundled_experts, expert_path
 from torchrl_oirl.objectives import PPOCLoss
@@ -43,7 +43,7 @@ from torchrl_oirl.trainers import OnPolicyTrainer
 
 __all__ = ["OIRLTrainingConfig", "TRAIN_FIELDS", "MissingExpertError", "method_name", "EXPERT_ROW", "GROUND_TRUTH_ROW",
            "validate_training_fields", "resolve_experts", "train_and_evaluate", "train_ground_truth",
-           "run_transfer_task", "write_transfer_report", "log_metrics", "log_plots", "recipe_command",
+           "run_transfer_task", "run_recipe", "write_transfer_report", "log_metrics", "log_plots", "recipe_command",
            "sweep_run_dir"]
 
 TRAIN_FIELDS = ("options", "depth", "total_frames", "num_demos", "eval_episodes", "lookahead_samples", "disc_steps",
@@ -279,6 +279,19 @@ def run_transfer_task(cfg, *, source_env: str, targets: Sequence[str], expert: s
 
 def _cell(v: dict, digits: int) -> str:
     return f"{v['mean']:.{digits}f} ± {v['std']:.{digits}f}"
+
+
+def run_recipe(config_cls: type, run: Callable[[Any], dict], argv: Sequence[str] | None = None,
+               presets: dict[str, dict] | None = None) -> dict:
+    """A recipe's ``main``: parse ``argv`` into ``config_cls`` (with ``presets``), then ``run(cfg)``;
+    a missing expert ends the program with its message instead of a traceback."""
+    from torchrl_oirl.cli import parse_config
+
+    cfg = parse_config(config_cls, argv, presets=presets)
+    try:
+        return run(cfg)
+    except MissingExpertError as err:
+        raise SystemExit(f"error: {err}") from None
 
 
 def recipe_command() -> str:

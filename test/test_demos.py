@@ -70,6 +70,24 @@ def test_collect_keeps_what_lookahead_needs(setup):
     assert data["next", "done"].sum() == 3  # every trajectory is complete, ending with done
 
 
+def test_collect_keeps_every_complete_episode_of_a_round(setup):
+    env, actor, _, _ = setup
+    rounds = []
+    rollout = env.rollout
+    env.rollout = lambda *a, **kw: rounds.append(1) or rollout(*a, **kw)
+    try:
+        data, stats = collect_demonstrations(env, actor, 4, max_steps=2 * MAX_STEPS)
+    finally:
+        del env.rollout
+    assert len(rounds) == 1  # 2 envs x (>= 2 complete 20-step episodes) in one 50-step round
+    assert stats["num_trajectories"] == 4
+    for t in range(4):
+        ep = data[data["traj_id"] == t]
+        done = ep["next", "done"].squeeze(-1)
+        assert done[-1] and not done[:-1].any()  # exactly one episode, complete
+        assert ep["step_count"][0].item() == 0  # starts at a reset
+
+
 def test_round_trip(saved, setup):
     _, _, data, stats = setup
     td, meta = _load(saved, setup)

@@ -63,6 +63,10 @@ def collect_demonstrations(
 ) -> tuple[TensorDict, dict[str, float]]:
     """Run ``policy`` on the batched ``env`` until ``num_trajectories`` complete episodes exist.
 
+    Each round is one ``env.rollout(max_steps)`` of every env (with auto-reset); all complete
+    episodes of a round are kept (each env's first, then each env's second, ...), the
+    unfinished tail of each env is dropped.
+
     Returns flat transitions (observations, action, ``next`` observations, reward, done flags,
     simulator state and step counts, ``traj_id``) and return statistics. The expert acts
     stochastically by default (AIRL's demonstrations are samples of the expert policy).
@@ -80,13 +84,15 @@ def collect_demonstrations(
             if keep is None:
                 keep = [k for k in roll.keys(True, True) if not _is_policy_key(k)]
             done = roll.get(("next", "done")).squeeze(-1)
-            for i in range(n):
-                ends = done[i].nonzero().flatten()
-                if len(ends) == 0:
-                    continue
-                episodes.append(roll[i, : int(ends[0]) + 1].select(*keep))
-                if len(episodes) == num_trajectories:
-                    break
+            # every complete episode of the round (auto-reset starts the next one on the step after
+            # a done), taken episode index first across envs, so a round of short episodes is not
+            # thrown away after each env's first one
+            ends = [done[i].nonzero().flatten().tolist() for i in range(n)]
+            for j in range(max(map(len, ends))):
+                for i in range(n):
+                    if j < len(ends[i]) and len(episodes) < num_trajectories:
+                        start = ends[i][j - 1] + 1 if j else 0
+                        episodes.append(roll[i, start: ends[i][j] + 1].select(*keep))
     returns = torch.stack([ep.get(("next", "reward")).sum() for ep in episodes])
     for i, ep in enumerate(episodes):
         ep.set("traj_id", torch.full(ep.shape, i, dtype=torch.long))

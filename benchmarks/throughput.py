@@ -341,7 +341,22 @@ def main() -> None:
         print(f"{row['name']:<24} {row['steps_per_s']:>9.0f} {f(row['ratio_vs_sb3_ppo']):>7} "
               f"{f(row['ratio_vs_torchrl_ppo']):>10} {row['peak_rss_mb']:>12.0f} {row['steps_per_cpu_s']:>12.0f} "
               f"{f(row['cpu_ratio_vs_sb3_ppo']):>10}")
+    print("\nMarkdown (README's Performance section):\n")
+    print(markdown_table(rows))
     print(f"wrote {args.out}")
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The README's performance table from the JSON rows."""
+    f = lambda x, d=2: "-" if x is None else f"{x:.{d}f}"  # noqa: E731
+    lines = ["| row | steps/s | steps/CPU-s | × SB3 PPO | × TorchRL PPO | peak RSS MB |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        if r["steps_per_s"] is None:
+            lines.append(f"| `{r['name']}` | missing | | | | |")
+            continue
+        lines.append(f"| `{r['name']}` | {r['steps_per_s']:.0f} | {r['steps_per_cpu_s']:.0f} | "
+                     f"{f(r['ratio_vs_sb3_ppo'])} | {f(r['ratio_vs_torchrl_ppo'])} | {r['peak_rss_mb']:.0f} |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

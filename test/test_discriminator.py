@@ -268,6 +268,9 @@ def test_lookahead_env_cache_is_bounded_and_results_unchanged():
         assert torch.equal(out["sim_state"], full["sim_state"][:n])
         assert torch.equal(out["observation"], full["observation"][:n])
     assert sorted(look._envs) == [4, 12] and closed == [12, 4, 8]
+    out = look.step(stored[:10], follow[:10])  # at most 1/8 larger: the built 12-env is reused
+    assert torch.equal(out["sim_state"], full["sim_state"][:10])
+    assert sorted(look._envs) == [4, 12] and closed == [12, 4, 8]
     look.close()
     assert not look._envs and sorted(closed) == [4, 4, 8, 12, 12]
     with pytest.raises(ValueError, match="max_cached_envs"):

@@ -25,15 +25,17 @@ class EnvLookahead:
 
     ``env_fn(num_envs)`` builds an env supporting ``reset(td, set_state=True)`` whose
     ``state_keys`` (e.g. ``("sim_state", "step_count")``) are what the collector stored.
-    Envs are built per padded size (a multiple of ``pad_to``) and the ``max_cached_envs`` most
-    recently used are kept, so each lookahead level is one batched ``reset(set_state=True)`` +
-    one batched ``step``, never a Python loop per sample, and memory stays bounded when the
-    number of live branches varies between calls (each env holds one simulator per row).
-    The collector's envs are never touched.
+    Each lookahead level is one batched ``reset(set_state=True)`` + one batched ``step``, never
+    a Python loop per sample. Batches are padded (repeated rows, dropped afterwards) to an env
+    already built when one is at most 1/8 larger, otherwise to a new env of the next multiple of
+    ``pad_to``; the ``max_cached_envs`` most recently used envs are kept. So the few sizes a run
+    needs (one per recursion level, varying a little with terminations) are built once — building
+    is costly (one ``MjData`` per row) — and memory stays bounded. The collector's envs are never
+    touched.
     """
 
     def __init__(self, env_fn: Callable[[int], EnvBase], observation_keys: Sequence[NestedKey], pad_to: int = 64,
-                 max_cached_envs: int = 2):
+                 max_cached_envs: int = 4):
         if pad_to < 1 or max_cached_envs < 1:
             raise ValueError(f"pad_to and max_cached_envs must be >= 1, got {pad_to} and {max_cached_envs}.")
         self.env_fn = env_fn
@@ -44,9 +46,14 @@ class EnvLookahead:
         self.state_keys: list[NestedKey] | None = None
         self.steps_taken = 0
 
+    def _padded(self, n: int) -> int:
+        return -(-n // self.pad_to) * self.pad_to
+
     def _env(self, n: int) -> EnvBase:
-        size = -(-n // self.pad_to) * self.pad_to
-        if size in self._envs:
+        limit = self._padded(-(-9 * n // 8))
+        fits = [s for s in self._envs if n <= s <= limit]
+        size = min(fits) if fits else self._padded(n)
+        if fits:
             self._envs.move_to_end(size)
         else:
             env = self.env_fn(size)

@@ -60,9 +60,13 @@ METHODS = ("torchrl_ppo", "K1", "K2", "K4")
 
 
 class _RecordingTrainer(OnPolicyTrainer):
-    """The trainer, keeping every evaluation's per-episode returns (for pooled statistics)."""
+    """The trainer, keeping every evaluation's per-episode returns (for pooled statistics) and the
+    wall-clock seconds of the loop; both travel in its checkpoints, so a resumed run reports the
+    whole run."""
 
     eval_records: list
+    wall_before: float = 0.0
+    t_start: float | None = None
 
     def evaluate(self, env):
         self.actor.eval()
@@ -73,18 +77,36 @@ class _RecordingTrainer(OnPolicyTrainer):
                 "eval/return_std": float(res["returns"].std(unbiased=False)),
                 "eval/length_mean": float(res["lengths"].float().mean())}
 
+    def wall_s(self) -> float:
+        return self.wall_before + (time.perf_counter() - self.t_start if self.t_start is not None else 0.0)
+
+    def state_dict(self):
+        return {**super().state_dict(), "benchmark": {"eval_records": self.eval_records, "wall_s": self.wall_s()}}
+
+    def load_state_dict(self, state):
+        super().load_state_dict(state)
+        self.eval_records = list(state["benchmark"]["eval_records"])
+        self.wall_before = float(state["benchmark"]["wall_s"])
+        self.resumed_at = self.frames
+
 
 def run_ppoc(env_name: str, k: int, seed: int, args, tmp: str) -> dict:
     d = family_defaults(env_name)
+    # with a run cache, a run checkpoints every 10 iterations and an interrupted run resumes
+    run_dir = (Path(args.run_cache) / "checkpoints" /
+               f"{env_name}-K{k}-s{seed}-f{args.frames}-e{args.eval_every}x{args.eval_episodes}-n{args.num_envs}"
+               if args.run_cache else Path(tmp) / f"{env_name}-K{k}-s{seed}")
     trainer = build_ppoc_trainer(env_name, k, num_envs=args.num_envs or d.num_envs,
                                  frames_per_batch=d.frames_per_batch, epochs=d.epochs,
-                                 minibatch_size=d.minibatch_size, seed=seed, run_dir=f"{tmp}/{env_name}-K{k}-s{seed}",
+                                 minibatch_size=d.minibatch_size, seed=seed, run_dir=run_dir,
                                  total_frames=args.frames, lr=d.lr, eval_episodes=args.eval_episodes,
                                  eval_every=args.eval_every, trainer_cls=_RecordingTrainer)
+    trainer.config.checkpoint_every = 10
     trainer.eval_records = []
-    t0 = time.perf_counter()
-    history = trainer.train(resume=False)
-    wall = time.perf_counter() - t0
+    trainer.resumed_at = None
+    trainer.t_start = time.perf_counter()
+    history = trainer.train(resume=bool(args.run_cache))
+    wall = trainer.wall_s()
     curve = []
     for h in history:
         if "eval/return_mean" in h:
@@ -93,7 +115,7 @@ def run_ppoc(env_name: str, k: int, seed: int, args, tmp: str) -> dict:
     train_curve = [{"frames": int(h["frames"]), "train_episode_return": h["train/episode_return"]}
                    for h in history if "train/episode_return" in h]
     return {"frames": trainer.frames, "wall_s": wall, "curve": curve, "train_curve": train_curve,
-            "final_returns": trainer.eval_records[-1]["returns"],
+            "final_returns": trainer.eval_records[-1]["returns"], "resumed_at_frames": trainer.resumed_at,
             "minibatch_size": trainer.minibatch_size, "epochs": d.epochs, "lr": d.lr}
 
 

@@ -367,7 +367,6 @@ class OnPolicyTrainer:
                     self.logger.log_scalar(k, v, step=self.frames)
 
 
-@torch.no_grad()
 def _make_adam(params: list[torch.nn.Parameter], *, lr: float, eps: float) -> torch.optim.Adam:
     """Adam with the fused kernel where every parameter allows it (one CPU/CUDA device, floating
     point): the same update rule as the foreach kernel, ~20 % cheaper per minibatch on 64-row
@@ -379,6 +378,7 @@ def _make_adam(params: list[torch.nn.Parameter], *, lr: float, eps: float) -> to
     return torch.optim.Adam(params, lr=lr, eps=eps, foreach=True)
 
 
+@torch.no_grad()
 def _clip_grad_norm(params: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
     """``torch.nn.utils.clip_grad_norm_(params, max_norm)`` (L2, foreach) for parameters on one CPU
     device with one dtype, without its per-call grouping: the same kernels on the same gradients."""

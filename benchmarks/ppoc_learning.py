@@ -34,6 +34,13 @@ several processes (one per core) and merged by a final invocation with all envs 
     .venv/bin/python benchmarks/ppoc_learning.py --methods K2 K4 &            # core 2
     wait; .venv/bin/python benchmarks/ppoc_learning.py                        # merge -> results/
 
+PPOC runs also checkpoint every 10 iterations under the cache and resume mid-run (their
+evaluation records and wall-clock seconds travel in the checkpoint). The issue's whole budget
+(HalfCheetah 2 seeds, Ant 1 seed, LavaCrossing-M 1 seed at 200k steps) in one file::
+
+    .venv/bin/python benchmarks/ppoc_learning.py --envs HalfCheetah Ant LavaCrossing-M \
+        --env-seeds Ant=0 LavaCrossing-M=0 --env-frames LavaCrossing-M=200000
+
 A reduced budget (what fits on one core in ~25 minutes)::
 
     .venv/bin/python benchmarks/ppoc_learning.py --frames 100000 --seeds 0 --out results/ppoc_learning_reduced.json
@@ -201,7 +208,8 @@ def summarise(runs: dict[int, dict]) -> dict:
     return {"steps": runs[seeds[0]]["frames"], "seeds": seeds,
             "final_return_mean": statistics.fmean(means),
             "final_return_std": statistics.pstdev(pooled) if len(pooled) > 1 else 0.0,
-            "seed_means": means, "commits": sorted({str(runs[s].get("commit")) for s in seeds}), "final_episodes_per_seed": len(runs[seeds[0]]["final_returns"]),
+            "seed_means": means, "final_episodes_per_seed": len(runs[seeds[0]]["final_returns"]),
+            "commits": sorted({str(runs[s].get("commit")) for s in seeds}),
             "steps_per_s": frames / wall, "wall_s": wall,
             "minibatch_size": runs[seeds[0]]["minibatch_size"], "epochs": runs[seeds[0]]["epochs"],
             "lr": runs[seeds[0]]["lr"], "machine_state": {s: runs[s]["machine_state"] for s in seeds},

@@ -346,7 +346,23 @@ def main() -> None:
         for method, r in rows.items():
             print(f"{method:<12} {r['final_return_mean']:>10.1f} ± {r['final_return_std']:<8.1f} "
                   f"{r['steps_per_s']:>9.0f}")
+    print("\nMarkdown (README):\n")
+    print(markdown_table(results))
     print(f"wrote {out} (+ .csv, .png)")
+
+
+def markdown_table(results: dict) -> str:
+    """Final returns per env and method, as the README shows them."""
+    lines = ["| env | method | steps | seeds | final return (mean ± std) | per-seed means | steps/s |",
+             "|---|---|---|---|---|---|---|"]
+    for env_name, rows in results.items():
+        for method, r in rows.items():
+            seeds = ", ".join(f"{m:.3g}" if abs(m) < 10 else f"{m:.0f}" for m in r["seed_means"])
+            digits = 3 if abs(r["final_return_mean"]) < 10 else 0
+            lines.append(f"| {env_name} | `{method}` | {r['steps']} | {len(r['seeds'])} | "
+                         f"{r['final_return_mean']:.{digits}f} ± {r['final_return_std']:.{digits}f} | {seeds} | "
+                         f"{r['steps_per_s']:.0f} |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -202,10 +202,16 @@ def main() -> None:
     p.add_argument("--notes", default="", help="JSON file with a list of notes to store")
     p.add_argument("--label", default="", help="free text stored with the results (e.g. 'before optimisation')")
     p.add_argument("--out", default=str(ROOT / "results" / "throughput.json"))
+    p.add_argument("--annotate", default="", metavar="JSON",
+                   help="only add the targets block (from its rows and --recheck) and --notes to a result file")
+    p.add_argument("--recheck", default="", metavar="JSON", help="with --annotate: a focused re-check result")
     p.add_argument("--row", help=argparse.SUPPRESS)
     p.add_argument("--row-out", help=argparse.SUPPRESS)
     args = p.parse_args()
 
+    if args.annotate:
+        annotate(args.annotate, args.recheck, args.notes)
+        return
     if args.row:
         res = run_row(args)
         Path(args.row_out).write_text(json.dumps(res))
@@ -327,6 +333,7 @@ def main() -> None:
         "machine_note": MACHINE_NOTE,
         "notes": notes,
     }
+    result["targets"] = targets_block(result)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
     print(f"\n{args.env}, {args.threads} thread(s), {args.num_envs} envs/process, "
@@ -344,6 +351,52 @@ def main() -> None:
     print("\nMarkdown (README's Performance section):\n")
     print(markdown_table(rows))
     print(f"wrote {args.out}")
+
+
+TARGETS = {"ppoc_k1_vs_sb3_ppo": 1.0, "oirl_k4_depth1_vs_sb3_ppo": 0.8, "depth1_over_depth0_time": 1.5}
+
+
+def targets_block(result: dict, recheck: dict | None = None) -> dict:
+    """The issue's three targets, computed from the rows of a result (and of a focused re-check)."""
+    rows = {r["name"]: r for r in result["rows"] if r.get("steps_per_s")}
+    out: dict = {}
+
+    def ratio_entry(name, target):
+        if name not in rows or rows[name].get("ratio_vs_sb3_ppo") is None:
+            return None
+        r = rows[name]
+        return {"target": f">= {target}", "measured": r["ratio_vs_sb3_ppo"],
+                "measured_cpu": r.get("cpu_ratio_vs_sb3_ppo"), "met": r["ratio_vs_sb3_ppo"] >= target}
+
+    out["ppoc_k1_vs_sb3_ppo"] = ratio_entry("ppoc_k1", TARGETS["ppoc_k1_vs_sb3_ppo"])
+    if recheck is not None and out["ppoc_k1_vs_sb3_ppo"] is not None:
+        rc = {r["name"]: r for r in recheck["rows"]}
+        if "ppoc_k1" in rc and rc["ppoc_k1"].get("ratio_vs_sb3_ppo") is not None:
+            out["ppoc_k1_vs_sb3_ppo"]["recheck"] = {
+                "measured": rc["ppoc_k1"]["ratio_vs_sb3_ppo"], "commit": recheck.get("commit"),
+                "per_round": [round(a / b, 3) for a, b in zip(rc["ppoc_k1"]["rounds_steps_per_s"],
+                                                              rc["sb3_ppo"]["rounds_steps_per_s"])]}
+    out["oirl_k4_depth1_vs_sb3_ppo"] = ratio_entry("oirl_k4_depth1", TARGETS["oirl_k4_depth1_vs_sb3_ppo"])
+    if "oirl_k4_depth0" in rows and "oirl_k4_depth1" in rows:
+        # time per iteration is 1 / steps-per-second; compare within each round (same host speed)
+        per_round = [round(a / b, 3) for a, b in zip(rows["oirl_k4_depth0"]["rounds_steps_per_s"],
+                                                     rows["oirl_k4_depth1"]["rounds_steps_per_s"])]
+        med = statistics.median(per_round)
+        out["depth1_over_depth0_time"] = {"target": f"<= {TARGETS['depth1_over_depth0_time']}",
+                                          "per_round": per_round, "measured": med,
+                                          "met": med <= TARGETS["depth1_over_depth0_time"]}
+    return out
+
+
+def annotate(path: str, recheck: str, notes: str) -> None:
+    """Add the targets block (and notes) to a written result file."""
+    result = json.loads(Path(path).read_text())
+    result["targets"] = targets_block(result, json.loads(Path(recheck).read_text()) if recheck else None)
+    if notes:
+        result["notes"] = list(result.get("notes", [])) + json.loads(Path(notes).read_text())
+    result["annotated_by"] = command_line()
+    Path(path).write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result["targets"], indent=2))
 
 
 def markdown_table(rows: list[dict]) -> str:

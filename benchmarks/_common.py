@@ -111,11 +111,9 @@ def resolve_lookahead_samples(value: int | None) -> int | None:
     """``--lookahead-samples`` of the oIRL benchmarks: ``None`` → the recipes' setting
     (``OIRLTrainingConfig.lookahead_samples``), ``0`` → ``None`` (expand every transition)."""
     if value is None:
-        from dataclasses import fields
-
         from torchrl_oirl.runs.transfer import OIRLTrainingConfig
 
-        value = next(f.default for f in fields(OIRLTrainingConfig) if f.name == "lookahead_samples")
+        value = OIRLTrainingConfig().lookahead_samples
     return value or None
 
 

@@ -100,8 +100,9 @@ class _RecordingTrainer(OnPolicyTrainer):
 def run_ppoc(env_name: str, k: int, seed: int, args, tmp: str) -> dict:
     d = family_defaults(env_name)
     # with a run cache, a run checkpoints every 10 iterations and an interrupted run resumes
-    run_dir = (Path(args.run_cache) / "checkpoints" /
-               f"{env_name}-K{k}-s{seed}-f{args.frames}-e{args.eval_every}x{args.eval_episodes}-n{args.num_envs}"
+    # (named after the cache key, so a checkpoint of another budget is never resumed)
+    key = _cache_key(env_name, f"K{k}", seed, args)
+    run_dir = (Path(args.run_cache) / "checkpoints" / "-".join(f"{name}={value}" for name, value in key.items())
                if args.run_cache else Path(tmp) / f"{env_name}-K{k}-s{seed}")
     trainer = build_ppoc_trainer(env_name, k, num_envs=args.num_envs or d.num_envs,
                                  frames_per_batch=d.frames_per_batch, epochs=d.epochs,

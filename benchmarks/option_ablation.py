@@ -15,7 +15,14 @@ default except ``paper``:
 * ``option_entropy``: π_Ω entropy 0.1 (PPOC's code);
 * ``no_cost``: ξ = 0;
 * ``epsilon_greedy``: option-critic's ε-greedy (0.1) over Q(s, ω) instead of a learned π_Ω;
-* ``termination_lr``: the termination head's own step size 1e-5 (PPOC's code: 5e-7).
+* ``termination_lr``: the termination head's own step size 1e-5 (PPOC's code: 5e-7), β on stop-gradient
+  trunk features (its records at commit 00d6549, made while β's gradient still reached its trunk at the policy's step size, are kept under ``results/option_ablation/superseded``);
+* ``diversity``: the mutual-information bonus 0.5·(log q(ω|s) − log p(ω)) (:class:`OptionDiversityHook`);
+* ``slow_beta_high_entropy``: β frozen in practice (step size 1e-6 on stop-gradient features, so β ≈ its
+  initial 0.5) and π_Ω held near uniform (entropy 1.0): options alive by construction — the question is
+  whether the task survives it;
+* ``slow_beta_high_entropy_mi``: the same with the diversity bonus, which gives π_Ω a reason to prefer an
+  option per state.
 
 Phase 1 (``usage``) asks whether options stay in use at all: the collapse it looks for happens within
 the first ~10 iterations (measured on LavaCrossing-M: β of the active option 0.5 → 0.03 by 12k steps,
@@ -56,6 +63,9 @@ MECHANISMS: dict[str, OptionSettings] = {
     "no_cost": OptionSettings(deliberation_cost=0.0),
     "epsilon_greedy": OptionSettings(option_selection="epsilon_greedy"),
     "termination_lr": OptionSettings(termination_lr=1e-5),
+    "diversity": OptionSettings(diversity_coeff=0.5),
+    "slow_beta_high_entropy": OptionSettings(termination_lr=1e-6, option_entropy_coeff=1.0),
+    "slow_beta_high_entropy_mi": OptionSettings(termination_lr=1e-6, option_entropy_coeff=1.0, diversity_coeff=0.5),
 }
 # (phase, env, K, frames), in the order they run: option usage on both mazes, then K = 4 and Ant, then the task
 TASKS = (("usage", "LavaCrossing-M", 2, 100_000), ("usage", "FlowerMaze-R", 2, 100_000),

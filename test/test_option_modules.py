@@ -420,3 +420,19 @@ def test_envs_import_nothing_above_them_and_exports_resolve():
     assert envs.LearnedRewardTransform is LearnedRewardTransform and trainers.DiscriminatorHook is DiscriminatorHook
     for package in (envs, objectives, trainers):
         assert all(getattr(package, name) is not None for name in package.__all__)
+
+
+def test_detached_termination_trains_the_trunk_by_pi_omega_alone():
+    """PPOC's stop-gradient option features: β's loss reaches β's head only."""
+    torch.manual_seed(0)
+    for detach in (False, True):
+        trunk = SharedOptionTrunk(MLPEncoder(3), num_options=2, detach_termination=detach)
+        logits, betas = trunk(torch.randn(6, 3))
+        betas.sum().backward()  # the termination loss alone
+        trunk_grads = [p.grad for p in trunk.encoder.parameters()]
+        head_grads = [p.grad for p in trunk.termination.parameters() if p.grad is not None]
+        assert head_grads and all(g.abs().sum() > 0 for g in head_grads)
+        if detach:
+            assert all(g is None for g in trunk_grads)
+        else:
+            assert all(g is not None and g.abs().sum() > 0 for g in trunk_grads)

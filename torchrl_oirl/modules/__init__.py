@@ -6,6 +6,7 @@ from torchrl_oirl.modules.factory import ConvMLPEncoder, make_option_actor_criti
 from torchrl_oirl.modules.intra_option import CategoricalIntraOptionPolicy, GaussianIntraOptionPolicy, IntraOptionPolicy
 from torchrl_oirl.modules.normalization import ObservationNormalizer
 from torchrl_oirl.modules.option_actor import OptionActor
+from torchrl_oirl.modules.option_posterior import OptionPosterior
 from torchrl_oirl.modules.option_heads import (
     EpsilonGreedyOptionSelector,
     OptionCritic,
@@ -32,6 +33,7 @@ __all__ = [
     "OptionActor",
     "make_option_actor_critic",
     "OptionAIRLDiscriminator",
+    "OptionPosterior",
     "ObservationNormalizer",
     "observation_keys_for",
 ]

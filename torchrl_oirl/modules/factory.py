@@ -74,6 +74,7 @@ def make_option_actor_critic(
     normalize_observations: bool = False,
     option_selection: str = "softmax",
     epsilon: float = 0.1,
+    detach_termination: bool = False,
 ) -> tuple[OptionActor, OptionCritic]:
     """An :class:`OptionActor` and :class:`OptionCritic` sized from ``env``'s specs.
 
@@ -87,6 +88,8 @@ def make_option_actor_critic(
     ``option_selection``: ``"softmax"`` (default, a learned π_Ω trained by PPOC) or
     ``"epsilon_greedy"`` (option-critic's ε-greedy over the critic's Q(s, ω), ``epsilon``; no π_Ω
     parameters, so no policy-over-options gradient).
+
+    ``detach_termination=True``: β's gradient stops at the option trunk (see :class:`SharedOptionTrunk`).
 
     Example:
         >>> from torchrl.envs import GymEnv
@@ -143,7 +146,7 @@ def make_option_actor_critic(
         selector = EpsilonGreedyOptionSelector(critic, epsilon)
         termination = TerminationHead(option_trunk, num_options, in_keys=obs_keys)
     else:
-        trunk = SharedOptionTrunk(option_trunk, num_options, in_keys=obs_keys)
+        trunk = SharedOptionTrunk(option_trunk, num_options, in_keys=obs_keys, detach_termination=detach_termination)
         selector, termination = trunk.selector, trunk.termination
     actor = OptionActor(selector, termination, intra, keys=keys)
     actor.observation_normalizer = normalizer

@@ -170,6 +170,10 @@ class SharedOptionTrunk(nn.Module):
     :attr:`termination` (a :class:`TerminationHead`); each is also a stand-alone TensorDict module. An
     :class:`~torchrl_oirl.modules.OptionActor` given both evaluates them through this trunk.
 
+    ``detach_termination=True`` stops β's gradient at the trunk (PPOC's code: β reads stop-gradient
+    features), so the trunk is trained by π_Ω alone and a separate, small termination step size
+    really is the step size of everything β's loss moves.
+
     Example:
         >>> from torchrl_oirl.modules import GaussianIntraOptionPolicy, MLPEncoder, OptionActor
         >>> trunk = SharedOptionTrunk(MLPEncoder(3), num_options=4)
@@ -189,10 +193,12 @@ class SharedOptionTrunk(nn.Module):
         *,
         option_logits_key: NestedKey = "option_logits",
         termination_probs_key: NestedKey = "termination_probs",
+        detach_termination: bool = False,
     ):
         super().__init__()
         self.num_options = check_num_options(num_options)
         self.encoder = encoder
+        self.detach_termination = detach_termination
         # the selector's Linear is initialised before the termination's (the order of the random draws)
         self.selector = OptionSelector(encoder, num_options, in_keys, option_logits_key)
         self.termination = TerminationHead(encoder, num_options, in_keys, termination_probs_key)
@@ -202,7 +208,8 @@ class SharedOptionTrunk(nn.Module):
 
     def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         features = self.encoder(*inputs)
-        return self.selector.module.from_features(features), self.termination.module.from_features(features)
+        term_features = features.detach() if self.detach_termination else features
+        return self.selector.module.from_features(features), self.termination.module.from_features(term_features)
 
 
 class OptionCritic(TensorDictModule):

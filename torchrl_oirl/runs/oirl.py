@@ -11,7 +11,7 @@ from torchrl_oirl.envs import make_env
 from torchrl_oirl.envs.learned_reward import LearnedRewardTransform
 from torchrl_oirl.envs.option_carry import make_option_env
 from torchrl_oirl.experts import expert_path, load_expert
-from torchrl_oirl.modules import ConvMLPEncoder, OptionAIRLDiscriminator
+from torchrl_oirl.modules import ConvMLPEncoder, OptionAIRLDiscriminator, OptionPosterior
 from torchrl_oirl.objectives import OIRLLoss, PPOCLoss, RecursiveDiscriminatorLoss
 from torchrl_oirl.runs.option_settings import OptionSettings
 from torchrl_oirl.runs.common import (
@@ -24,8 +24,9 @@ from torchrl_oirl.runs.common import (
 )
 from torchrl_oirl.trainers import OnPolicyTrainer, evaluate_policy, seed_everything
 from torchrl_oirl.trainers.oirl_hook import DiscriminatorHook
+from torchrl_oirl.trainers.option_diversity import OptionDiversityHook
 
-__all__ = ["expert_demonstrations", "make_discriminator", "train_oirl", "evaluate_on", "train_on_learned_reward",
+__all__ = ["expert_demonstrations", "make_discriminator", "make_option_posterior", "train_oirl", "evaluate_on", "train_on_learned_reward",
            "default_cache_dir"]
 
 
@@ -70,6 +71,14 @@ def make_discriminator(env_name: str, env, num_options: int, actor, gamma: float
                                    discrete_actions=discrete)
 
 
+def make_option_posterior(env_name: str, env, num_options: int, actor) -> OptionPosterior:
+    """q(ω|s) for the diversity bonus: the MiniGrid CNN trunk on images, the policy's normalised vector otherwise."""
+    if env_family(env_name) == "minigrid":
+        return OptionPosterior(None, num_options, encoder=ConvMLPEncoder())
+    obs_dim = env.observation_spec[actor.keys.observation_keys[0]].shape[-1]
+    return OptionPosterior(obs_dim, num_options, normalizer=actor.observation_normalizer)
+
+
 def train_oirl(*, env_name: str, demos, num_options: int, depth: int, total_frames: int, seed: int, run_dir: str | Path,
                device: str = "cpu", logger: str = "csv", lookahead_samples: int | None = None, disc_steps: int = 1,
                options: OptionSettings = OptionSettings(), lookahead_weighting: str = "balanced",
@@ -98,12 +107,15 @@ def train_oirl(*, env_name: str, demos, num_options: int, depth: int, total_fram
         lookahead_env_fn=lookahead_env_fn if depth > 0 else None,
     )
     oirl = OIRLLoss(PPOCLoss(actor, critic, **options.loss_kwargs()), disc)
-    hook = DiscriminatorHook(d_loss, oirl, demos, steps=disc_steps, lr=disc_lr)
+    hooks = [DiscriminatorHook(d_loss, oirl, demos, steps=disc_steps, lr=disc_lr)]
+    if options.diversity_coeff > 0 and num_options > 1:  # after the discriminator's relabelling
+        hooks.append(OptionDiversityHook(make_option_posterior(env_name, env, num_options, actor), actor,
+                                         coeff=options.diversity_coeff, reward_key=oirl.tensor_keys.reward))
     trainer = OnPolicyTrainer(
         env_fn=env_fn, eval_env_fn=eval_fn, actor=actor, critic=critic, loss=oirl,
         config=trainer_config(env_name, total_frames=total_frames, seed=seed, device=device, eval_every=eval_every,
                               eval_episodes=eval_episodes, progress=progress, termination_lr=options.termination_lr),
-        run_dir=run_dir, logger=logger, exp_name=Path(run_dir).name, batch_hooks=[hook, *extra_batch_hooks],
+        run_dir=run_dir, logger=logger, exp_name=Path(run_dir).name, batch_hooks=[*hooks, *extra_batch_hooks],
         collector_fn=make_collector_fn(collector, num_workers), hparams=hparams,
     )
     history = trainer.train()

@@ -20,22 +20,30 @@ class OptionSettings:
     """Attributes:
         option_loss: π_Ω's update, ``"clipped"`` (PPO surrogate on the stored option log-prob, standardised
             option advantage) or ``"pg"`` (the paper's plain policy gradient).
+        normalize_option_advantage: standardise Q(s, ω) − V(s) over the batch's decision points for the
+            ``"clipped"`` update (standardising turns a systematic but tiny Q difference into a unit-scale push
+            that no entropy bonus of a fixed size resists).
         option_entropy_coeff: π_Ω's entropy bonus.
         deliberation_cost: ξ.
         deliberation_cost_mode: ``"termination"`` (the paper: ξ in the termination advantage) or ``"switch"``
             (PPOC's code: also charged in the reward at every switch).
         option_selection: ``"softmax"`` (learned π_Ω) or ``"epsilon_greedy"`` (over Q(s, ω)).
         epsilon: ε of ``"epsilon_greedy"``.
-        termination_lr: the termination head's own Adam step size (``None``: the policy's).
+        termination_lr: the termination head's own Adam step size (``None``: the policy's); when set, β also
+            reads stop-gradient trunk features (PPOC's code), so nothing β's loss moves learns faster.
+        diversity_coeff: λ of the mutual-information bonus λ·(log q(ω|s) − log p(ω)) that keeps options
+            distinguishable (:class:`~torchrl_oirl.trainers.OptionDiversityHook`); 0 = off.
     """
 
     option_loss: str = "clipped"
+    normalize_option_advantage: bool = True
     option_entropy_coeff: float = 0.01
     deliberation_cost: float = 0.1
     deliberation_cost_mode: str = "termination"
     option_selection: str = "softmax"
     epsilon: float = 0.1
     termination_lr: float | None = None
+    diversity_coeff: float = 0.0
 
     def __post_init__(self) -> None:
         for name, value, allowed in (("option_loss", self.option_loss, OPTION_LOSSES),
@@ -43,9 +51,9 @@ class OptionSettings:
                                      ("option_selection", self.option_selection, OPTION_SELECTIONS)):
             if value not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {value!r}.")
-        if self.option_entropy_coeff < 0 or self.deliberation_cost < 0:
-            raise ValueError("option_entropy_coeff and deliberation_cost must be >= 0, got "
-                             f"{self.option_entropy_coeff} and {self.deliberation_cost}.")
+        if self.option_entropy_coeff < 0 or self.deliberation_cost < 0 or self.diversity_coeff < 0:
+            raise ValueError("option_entropy_coeff, deliberation_cost and diversity_coeff must be >= 0, got "
+                             f"{self.option_entropy_coeff}, {self.deliberation_cost} and {self.diversity_coeff}.")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}.")
         if self.termination_lr is not None and not self.termination_lr > 0:
@@ -53,12 +61,14 @@ class OptionSettings:
 
     def loss_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`~torchrl_oirl.objectives.PPOCLoss`."""
-        return {"option_loss": self.option_loss, "option_entropy_coeff": self.option_entropy_coeff,
+        return {"option_loss": self.option_loss, "normalize_option_advantage": self.normalize_option_advantage,
+                "option_entropy_coeff": self.option_entropy_coeff,
                 "deliberation_cost": self.deliberation_cost, "deliberation_cost_mode": self.deliberation_cost_mode}
 
     def policy_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :func:`~torchrl_oirl.modules.make_option_actor_critic`."""
-        return {"option_selection": self.option_selection, "epsilon": self.epsilon}
+        return {"option_selection": self.option_selection, "epsilon": self.epsilon,
+                "detach_termination": self.termination_lr is not None}
 
 
 PAPER_OPTIONS = OptionSettings(option_loss="pg")

@@ -3,6 +3,7 @@ from torchrl_oirl.trainers.checkpoint import CheckpointError, load_checkpoint, s
 from torchrl_oirl.trainers.evaluation import evaluate_policy
 from torchrl_oirl.trainers.logging import make_logger
 from torchrl_oirl.trainers.oirl_hook import DiscriminatorHook
+from torchrl_oirl.trainers.option_diversity import OptionDiversityHook
 from torchrl_oirl.trainers.on_policy import (
     BatchHook,
     NonFiniteBatchError,
@@ -17,6 +18,7 @@ __all__ = [
     "OnPolicyConfig",
     "BatchHook",
     "DiscriminatorHook",
+    "OptionDiversityHook",
     "seed_everything",
     "evaluate_policy",
     "make_logger",

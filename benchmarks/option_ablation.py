@@ -100,10 +100,17 @@ def train_one(run: dict, records: Path, run_dir: Path, eval_episodes: int) -> di
     res = evaluate_on(run["env"], out["actor"], eval_episodes, seed=1000 + run["seed"])
     train_rows = [h for h in out["history"] if "train/loss_objective" in h]
     record = {**run, "settings": asdict(settings), "return_mean": res["mean"], "return_std": res["std"],
-              "episodes": eval_episodes, "options": res.get("options"),
+              "episodes": eval_episodes, "options": res.get("options"), "option_map": res.get("option_map"),
               "success": res.get("success"), "demo_return": demo_meta["expert_return_mean"],
               "final_iteration_options": {k: v for k, v in train_rows[-1].items() if k.startswith("options/")}
               if train_rows else {},
+              # how fast a collapse happens: π_Ω's entropy, the smallest option's share and β per iteration
+              "curves": {"frames": [h["frames"] for h in train_rows],
+                         "option_entropy": [round(h["train/option_entropy"], 4) for h in train_rows],
+                         "min_option_share": [round(min(h[f"options/share_{w}"] for w in range(run["K"])), 4)
+                                              for h in train_rows],
+                         "termination_prob": [round(h.get("options/termination_prob", float("nan")), 4)
+                                              for h in train_rows]},
               "seconds": time.time() - t0, "commit": git_head(), "command": command_line()}
     write_json_atomic(records / f"{run_key(run)}.json", record)
     # results/MANIFEST for the default records directory
@@ -137,6 +144,8 @@ def report(args) -> dict:
         succ = [r["success"] for r in rs if r.get("success") is not None]
         shares = [r["options"]["option_share"] for r in rs if r.get("options")]
         switches = [r["options"]["switches_per_episode"] for r in rs if r.get("options")]
+        prox = [r["option_map"]["switch_proximity"] for r in rs if r.get("option_map")]
+        near = [p["near_fraction"] for p in prox if p["switches"]]
         rows.append({
             "env": env, "K": k, "frames": frames, "mechanism": mech, "seeds": sorted(r["seed"] for r in rs),
             "return_mean": statistics.fmean(r["return_mean"] for r in rs),
@@ -145,18 +154,22 @@ def report(args) -> dict:
             "min_option_share_mean": statistics.fmean(min(s) for s in shares) if shares else None,
             "options_in_use_10pct": statistics.fmean(sum(x >= 0.10 for x in s) for s in shares) if shares else None,
             "switches_per_episode_mean": statistics.fmean(switches) if switches else None,
+            # item 4: switches within 2 cells of the sub-task boundary, against switching at random steps
+            "switches_near_boundary": statistics.fmean(near) if near else None,
+            "uniform_near_boundary": statistics.fmean(p["uniform_fraction"] for p in prox) if prox else None,
         })
     total = len(plan())
     result = {"partial": len(records) < total, "runs_done": len(records), "runs_planned": total,
               "targets": TARGETS, "rows": rows, "command": command_line(), "commit": git_head()}
     lines = ["| env | K | steps | mechanism | seeds | return | success | min option share | options ≥10 % | "
-             "switches/ep |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "switches/ep | switches near boundary (random) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     fmt = lambda v, d=2: "–" if v is None else f"{v:.{d}f}"  # noqa: E731
     for r in rows:
         lines.append(f"| {r['env']} | {r['K']} | {r['frames']} | {r['mechanism']} | {','.join(map(str, r['seeds']))} | "
                      f"{r['return_mean']:.3g} ± {r['return_std_over_seeds']:.2g} | {fmt(r['success_mean'])} | "
                      f"{fmt(r['min_option_share_mean'])} | {fmt(r['options_in_use_10pct'], 1)} | "
-                     f"{fmt(r['switches_per_episode_mean'], 1)} |")
+                     f"{fmt(r['switches_per_episode_mean'], 1)} | {fmt(r['switches_near_boundary'])} "
+                     f"({fmt(r['uniform_near_boundary'])}) |")
     table = "\n".join(lines)
     status = f"PARTIAL: {len(records)} of {total} runs" if result["partial"] else f"complete: {total} runs"
     print(f"{status}\n{table}")

@@ -56,3 +56,24 @@ def test_option_batch_stats_counts_switches_inside_episodes():
     assert stats["options/duration"] == pytest.approx(12 / 4)  # segments: [0 0] [1 1] [0 0] [1 ×6]
     assert stats["options/termination_prob"] == pytest.approx(0.25)
     assert option_batch_stats(batch, 1) == {}
+
+
+def test_key_traces_follow_every_step_of_every_episode():
+    """trace_key records the root's entry at each step: observation t = 0, 1, …, length − 1 per episode."""
+    res = evaluate_policy(FixedLengthEnv([3, 5]), _zero_policy(), 4, trace_key="observation")
+    assert [len(t) for t in res["key_traces"]] == res["lengths"].tolist() == [3, 3, 5, 5]
+    for trace, length in zip(res["key_traces"], res["lengths"].tolist()):
+        assert trace.reshape(-1).tolist() == list(range(length))
+
+
+def test_switch_proximity_against_random_switching():
+    from torchrl_oirl.trainers.option_stats import switch_proximity
+
+    pos = [torch.tensor([[x, 0] for x in range(10)])]
+    # one switch, at x = 5, beside a landmark at x = 5: near; uniform = 5 of the 9 steps t ≥ 1 (x = 3…7)
+    out = switch_proximity([[0] * 5 + [1] * 5], pos, landmark=(5, 0), radius=2)
+    assert out == {"switches": 1, "near_fraction": 1.0, "uniform_fraction": 5 / 9}
+    far = switch_proximity([[0] + [1] * 9], pos, landmark=(5, 0), radius=2)
+    assert far["near_fraction"] == 0.0
+    with pytest.raises(ValueError, match="must align"):
+        switch_proximity([[0, 1]], pos, landmark=(5, 0))

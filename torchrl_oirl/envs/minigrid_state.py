@@ -41,6 +41,19 @@ STEP_COUNT_INDEX = -1
 """Index of the step count inside a snapshot."""
 
 
+def agent_position(sim_state):
+    """The agent's ``(x, y)`` cell, ``[..., 2]``, read from snapshots ``[..., D]`` (any grid size).
+
+    Example:
+        >>> from torchrl_oirl.envs.minigrid_layouts import LavaCrossingEnv
+        >>> env = LavaCrossingEnv("M"); _ = env.reset()
+        >>> agent_position(encode_sim_state(env)).tolist()
+        [1, 1]
+    """
+    n = sim_state.shape[-1] - _EXTRA  # the grid code, 3·W·H
+    return sim_state[..., n : n + 2]
+
+
 def sim_state_dim(width: int, height: int) -> int:
     """Length ``D`` of a snapshot for a ``width x height`` grid."""
     return 3 * width * height + _EXTRA

@@ -23,6 +23,7 @@ from torchrl_oirl.runs.common import (
     trainer_config,
 )
 from torchrl_oirl.trainers import OnPolicyTrainer, evaluate_policy, seed_everything
+from torchrl_oirl.trainers.option_stats import option_cell_counts, switch_proximity
 from torchrl_oirl.trainers.oirl_hook import DiscriminatorHook
 from torchrl_oirl.trainers.option_diversity import OptionDiversityHook
 
@@ -123,10 +124,33 @@ def train_oirl(*, env_name: str, demos, num_options: int, depth: int, total_fram
             "arch": arch}
 
 
+def subtask_landmark(env_name: str) -> tuple[tuple[int, int], tuple[int, int]] | None:
+    """``(cell, grid size)`` of the boundary between a maze's two sub-tasks, ``None`` off the mazes:
+    LavaCrossing's opening (reach it, then the goal); FlowerMaze's open petal tip where the route turns into
+    the goal pocket ((c + 1, 1) on R, (size − 2, c − 1) on T)."""
+    from torchrl_oirl.envs.minigrid_layouts import FlowerMazeEnv, LavaCrossingEnv
+
+    layout, _, variant = env_name.partition("-")
+    if layout == "LavaCrossing":
+        maze = LavaCrossingEnv(variant)
+        return maze.opening_pos, (maze.width, maze.height)
+    if layout == "FlowerMaze":
+        maze = FlowerMazeEnv(variant)
+        c = maze.size // 2
+        return ((c + 1, 1) if variant == "R" else (maze.size - 2, c - 1)), (maze.width, maze.height)
+    return None
+
+
 def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: bool = True) -> dict[str, float]:
-    """Direct policy transfer: run ``actor`` on ``env_name`` with its ground-truth reward."""
+    """Direct policy transfer: run ``actor`` on ``env_name`` with its ground-truth reward.
+
+    On the MiniGrid mazes with K > 1 also ``option_map``: steps per option on each cell
+    (:func:`~torchrl_oirl.trainers.option_stats.option_cell_counts`) and whether switches fall within 2 cells
+    of the sub-task boundary (:func:`subtask_landmark`, :func:`~torchrl_oirl.trainers.option_stats.switch_proximity`)."""
     env = make_training_env(env_name, actor.num_options, num_envs=min(episodes, 10), seed=seed)
-    res = evaluate_policy(env, actor, episodes, deterministic=deterministic, return_options=True)
+    landmark = subtask_landmark(env_name) if actor.num_options > 1 else None
+    res = evaluate_policy(env, actor, episodes, deterministic=deterministic, return_options=True,
+                          trace_key="sim_state" if landmark is not None else None)
     env.close()
     out = {"mean": float(res["returns"].mean()), "std": float(res["returns"].std(unbiased=False)),
            "episodes": episodes, "returns": res["returns"].tolist(),
@@ -135,6 +159,16 @@ def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: b
         out["success"] = float((res["returns"] > 0).double().mean())
     if actor.num_options > 1:  # share per option, switches per episode, durations, mean β
         out["options"] = res["options"]
+    if landmark is not None:
+        from torchrl_oirl.envs.minigrid_state import agent_position
+
+        cell, (width, height) = landmark
+        positions = [agent_position(states) for states in res["key_traces"]]
+        out["option_map"] = {
+            "landmark": list(cell), "radius": 2,
+            "switch_proximity": switch_proximity(res["option_traces"], positions, cell, radius=2),
+            "cell_counts": option_cell_counts(res["option_traces"], positions, actor.num_options, width, height).tolist(),
+        }
     return out
 
 

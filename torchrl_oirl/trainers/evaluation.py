@@ -65,6 +65,7 @@ def evaluate_policy(
     deterministic: bool = True,
     max_steps: int = 100_000,
     return_options: bool = False,
+    trace_key=None,
 ) -> dict:
     """Run ``num_episodes`` complete, independent episodes on the (batched) ``env``.
 
@@ -76,6 +77,9 @@ def evaluate_policy(
     ``return_options=True`` and a policy that writes options (an
     :class:`~torchrl_oirl.modules.OptionActor`) also ``option_traces`` (the option at every step of
     every episode, a list of lists) and the statistics of :func:`option_usage_stats` under ``options``.
+    With ``trace_key`` (e.g. MiniGrid's ``"sim_state"``) also ``key_traces``: that entry of the root
+    tensordict at every step of every episode, one ``[T, ...]`` tensor per episode (aligned with the
+    option traces).
 
     Raises:
         RuntimeError: when ``max_steps`` batched steps end before every quota is filled (an env
@@ -92,6 +96,7 @@ def evaluate_policy(
     ep_ret = torch.zeros(n, dtype=torch.float64)
     ep_len = torch.zeros(n, dtype=torch.long)
     traces: list[list[int]] = [[] for _ in range(n)]
+    key_traces: list[list[torch.Tensor]] = [[] for _ in range(n)]
     betas: list[float] = []
     etype = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
     with set_exploration_type(etype):
@@ -99,6 +104,10 @@ def evaluate_policy(
         for _ in range(max_steps):
             td = policy(td)
             counting = finished < quota
+            if trace_key is not None:
+                value = td.get(trace_key).reshape(n, *td.get(trace_key).shape[len(env.batch_size):]).cpu()
+                for i in counting.nonzero().flatten().tolist():
+                    key_traces[i].append(value[i])
             if return_options and option_key in td.keys(True):
                 options = td.get(option_key).reshape(n).tolist()
                 for i in counting.nonzero().flatten().tolist():
@@ -115,10 +124,11 @@ def evaluate_policy(
             ep_len += 1
             done = nxt.get("done").reshape(n).cpu()
             for i in (done & counting).nonzero().flatten().tolist():
-                per_env[i].append((float(ep_ret[i]), int(ep_len[i]), traces[i]))
+                per_env[i].append((float(ep_ret[i]), int(ep_len[i]), traces[i], key_traces[i]))
                 finished[i] += 1
             for i in done.nonzero().flatten().tolist():
                 traces[i] = []
+                key_traces[i] = []
             ep_ret[done] = 0
             ep_len[done] = 0
             if bool((finished >= quota).all()):
@@ -131,11 +141,13 @@ def evaluate_policy(
             )
     episodes = [ep for runs in per_env for ep in runs]
     out: dict = {
-        "returns": torch.tensor([r for r, _, _ in episodes], dtype=torch.float32),
-        "lengths": torch.tensor([length for _, length, _ in episodes], dtype=torch.long),
+        "returns": torch.tensor([ep[0] for ep in episodes], dtype=torch.float32),
+        "lengths": torch.tensor([ep[1] for ep in episodes], dtype=torch.long),
     }
+    if trace_key is not None:
+        out["key_traces"] = [torch.stack(ep[3]) for ep in episodes]
     if return_options:
-        option_traces = [trace for _, _, trace in episodes]
+        option_traces = [ep[2] for ep in episodes]
         out["option_traces"] = option_traces
         num_options = int(getattr(policy, "num_options", 1))
         out["options"] = option_usage_stats(option_traces, num_options, betas)

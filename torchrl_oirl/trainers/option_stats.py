@@ -10,7 +10,7 @@ from tensordict import TensorDictBase
 
 from torchrl_oirl.modules.keys import OptionKeys
 
-__all__ = ["option_batch_stats"]
+__all__ = ["option_batch_stats", "switch_proximity", "option_cell_counts"]
 
 
 @torch.no_grad()
@@ -43,3 +43,52 @@ def option_batch_stats(batch: TensorDictBase, num_options: int, keys: OptionKeys
     if beta is not None and bool((~is_init).any()):
         out["options/termination_prob"] = float(beta.reshape(option.shape)[~is_init].double().mean())
     return out
+
+
+def switch_proximity(option_traces: list[list[int]], positions: list[torch.Tensor], landmark: tuple[int, int],
+                     radius: int = 2) -> dict[str, float]:
+    """Do options switch at a sub-task boundary? Switches within ``radius`` cells (Manhattan) of ``landmark``.
+
+    ``positions[e]`` is episode ``e``'s ``[T, 2]`` agent cells, aligned with ``option_traces[e]`` (a switch at
+    step t: the option at t differs from the one at t − 1, so it happens in the cell of step t).
+    Returns ``switches``, ``near_fraction`` (share of the switches near the landmark) and ``uniform_fraction``
+    (the share of all steps t ≥ 1 near it: what switching at random steps would give); ``near_fraction`` is
+    NaN without switches.
+
+    Example:
+        >>> pos = [torch.tensor([[0, 0], [1, 0], [2, 0], [3, 0]])]
+        >>> switch_proximity([[0, 0, 1, 1]], pos, landmark=(2, 0), radius=0)
+        {'switches': 1, 'near_fraction': 1.0, 'uniform_fraction': 0.3333333333333333}
+    """
+    target = torch.tensor(landmark)
+    near_switch = switches = near_steps = steps = 0
+    for trace, pos in zip(option_traces, positions):
+        if len(trace) != len(pos):
+            raise ValueError(f"an option trace of {len(trace)} steps against {len(pos)} positions: they must align.")
+        if len(trace) < 2:
+            continue
+        option = torch.tensor(trace)
+        near = (pos[1:].long() - target).abs().sum(-1) <= radius
+        switched = option[1:] != option[:-1]
+        switches += int(switched.sum())
+        near_switch += int((switched & near).sum())
+        near_steps += int(near.sum())
+        steps += len(trace) - 1
+    return {"switches": switches, "near_fraction": near_switch / switches if switches else float("nan"),
+            "uniform_fraction": near_steps / steps if steps else float("nan")}
+
+
+def option_cell_counts(option_traces: list[list[int]], positions: list[torch.Tensor], num_options: int,
+                       width: int, height: int) -> torch.Tensor:
+    """Steps spent in each option on each grid cell, ``[num_options, height, width]`` (for the option map).
+
+    Example:
+        >>> option_cell_counts([[0, 1]], [torch.tensor([[0, 0], [1, 0]])], 2, width=2, height=1).tolist()
+        [[[1, 0]], [[0, 1]]]
+    """
+    counts = torch.zeros(num_options, height, width, dtype=torch.long)
+    for trace, pos in zip(option_traces, positions):
+        pos = pos.long()
+        counts.index_put_((torch.tensor(trace, dtype=torch.long), pos[:, 1], pos[:, 0]),
+                          torch.ones(len(trace), dtype=torch.long), accumulate=True)
+    return counts

@@ -1,12 +1,14 @@
 """Helpers shared by the benchmarks: build the training pieces the way the recipes do, time iterations.
 
-Everything here reuses the package's own builders (``make_training_env``, ``build_policy``,
-``make_discriminator``, ``RecursiveDiscriminatorLoss``, ``OIRLLoss``, ``DiscriminatorHook``,
-``OnPolicyTrainer``), so a benchmark measures the code a user runs.
+Everything here reuses the package's own builders (``make_training_env``, ``build_policy``, and for oIRL
+``torchrl_oirl.runs.oirl.build_oirl``, the wiring ``train_oirl`` trains), so a benchmark measures the code a
+user runs.
 
-The timed loop (:func:`time_iterations`) is the body of :meth:`OnPolicyTrainer.train`
-(collect → normaliser update → batch hooks → option-aware GAE → ``trainer.update``)
-without its logging, evaluation and checkpointing, which are not part of an iteration's cost.
+The timed loop (:func:`time_iterations`, :class:`IterationTimer`) collects a batch and calls the
+trainer's own :meth:`OnPolicyTrainer.step` on it (batch checks → batch hooks → option-aware GAE →
+epochs → normaliser update), the iteration :meth:`OnPolicyTrainer.train` runs, without its logging,
+evaluation and checkpointing, which are not part of an iteration's cost. ``OIRL_PACKAGE_ROOT`` must
+therefore hold a package that has ``OnPolicyTrainer.step`` and ``torchrl_oirl.provenance``.
 """
 from __future__ import annotations
 
@@ -30,12 +32,12 @@ from tensordict import TensorDictBase  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
 
 from torchrl_oirl.envs import make_env  # noqa: E402
-from torchrl_oirl.objectives import OIRLLoss, PPOCLoss, RecursiveDiscriminatorLoss  # noqa: E402
+from torchrl_oirl.objectives import PPOCLoss  # noqa: E402
+from torchrl_oirl.provenance import git_commit  # noqa: E402
 from torchrl_oirl.runs.common import build_policy, make_training_env  # noqa: E402
-from torchrl_oirl.runs.oirl import make_discriminator  # noqa: E402
-from torchrl_oirl.trainers import OnPolicyConfig, OnPolicyTrainer  # noqa: E402
-from torchrl_oirl.trainers.on_policy import _seeded, seed_everything  # noqa: E402
-from torchrl_oirl.trainers.oirl_hook import DiscriminatorHook  # noqa: E402
+from torchrl_oirl.runs.oirl import build_oirl  # noqa: E402
+from torchrl_oirl.trainers import OnPolicyConfig, OnPolicyTrainer, seed_everything  # noqa: E402
+from torchrl_oirl.trainers.on_policy import _seeded  # noqa: E402
 
 __all__ = ["ROOT", "PACKAGE_ROOT", "package_commit", "machine_state", "git_head", "peak_rss_mb", "set_threads",
            "command_line", "resolve_lookahead_samples", "stand_in_demos", "build_ppoc_trainer", "build_oirl_trainer", "time_iterations",
@@ -66,12 +68,9 @@ def machine_state() -> dict[str, Any]:
 
 
 def git_head() -> str:
-    """``git rev-parse HEAD`` of the checkout (read-only; uncommitted edits are not detected)."""
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+    """The checkout's commit (``git rev-parse HEAD``; uncommitted edits are not marked here: see
+    :func:`package_commit`)."""
+    return git_commit(ROOT, mark_dirty=False)
 
 
 def package_commit() -> str:
@@ -162,25 +161,19 @@ def build_oirl_trainer(env_name: str, num_options: int, depth: int, *, num_envs:
                        epochs: int = 10, minibatch_size: int | None = None, seed: int = 0, run_dir: str | Path,
                        lookahead_samples: int | None = None, disc_steps: int = 1, demo_frames: int = 2048,
                        total_frames: int = 10**9) -> tuple[OnPolicyTrainer, dict[str, Any]]:
-    """The pieces of one oIRL run exactly as :func:`torchrl_oirl.runs.oirl.train_oirl` wires them
-    (discriminator, ``RecursiveDiscriminatorLoss`` with ``make_env`` lookahead, ``OIRLLoss``,
-    ``DiscriminatorHook``), with stand-in demonstrations (:func:`stand_in_demos`)."""
-    seed_everything(seed)
-    env_fn = lambda: make_training_env(env_name, num_options, num_envs=num_envs)  # noqa: E731
-    env = env_fn()
-    actor, critic, _ = build_policy(env, num_options, env_name)
-    disc = make_discriminator(env_name, env, num_options, actor)
+    """One oIRL run built by the package's own :func:`torchrl_oirl.runs.oirl.build_oirl` (what
+    ``train_oirl`` trains), with the benchmark's fixed PPO settings and stand-in demonstrations
+    (:func:`stand_in_demos`, a rollout of the same initial policy)."""
+    seed_everything(seed)  # build_oirl re-seeds: this policy is the one it builds
+    env = make_training_env(env_name, num_options, num_envs=num_envs)
+    initial_actor, _, _ = build_policy(env, num_options, env_name)
     env.close()
-    d_loss = RecursiveDiscriminatorLoss(
-        disc, actor, depth=depth, lookahead_samples=lookahead_samples,
-        lookahead_env_fn=(lambda n: make_env(env_name, num_envs=n)) if depth > 0 else None,
-    )
-    oirl = OIRLLoss(PPOCLoss(actor, critic), disc)
-    demos = stand_in_demos(env_name, actor, num_envs, demo_frames)
-    hook = DiscriminatorHook(d_loss, oirl, demos, steps=disc_steps)
-    cfg = _config(total_frames, frames_per_batch, epochs, minibatch_size, seed)
-    trainer = OnPolicyTrainer(env_fn=env_fn, actor=actor, critic=critic, loss=oirl, config=cfg, run_dir=run_dir,
-                              logger="none", batch_hooks=[hook])
+    demos = stand_in_demos(env_name, initial_actor, num_envs, demo_frames)
+    run = build_oirl(env_name=env_name, demos=demos, num_options=num_options, depth=depth, total_frames=total_frames,
+                     seed=seed, run_dir=run_dir, logger="none", lookahead_samples=lookahead_samples,
+                     disc_steps=disc_steps, num_envs=num_envs, eval_every=0, progress=False,
+                     config=_config(total_frames, frames_per_batch, epochs, minibatch_size, seed))
+    trainer = run["trainer"]
     info = {"demonstrations": f"stand-in: {demos.shape[0]} transitions of a stochastic rollout of the "
                               "(untrained) policy itself, not a trained expert",
             "lookahead_samples": lookahead_samples, "disc_steps": disc_steps,
@@ -189,36 +182,53 @@ def build_oirl_trainer(env_name: str, num_options: int, depth: int, *, num_envs:
 
 
 class IterationTimer:
-    """Runs the trainer's iteration body one iteration at a time (so two trainers can be interleaved
-    under the same machine load) and records per-phase seconds."""
+    """Runs the trainer's own iteration, :meth:`OnPolicyTrainer.step`, one collected batch at a time (so
+    two trainers can be interleaved under the same machine load) and records per-phase seconds.
+
+    Phases: ``collect`` (the collector's next batch), ``hooks`` (batch checks and statistics, the batch
+    hooks and the relabel check: the part of ``step`` before ``loss.compute_advantage``), ``advantage``
+    (``loss.compute_advantage``), ``update`` (``trainer.update``'s epochs and the normaliser update: the
+    rest of ``step``), ``total``. ``compute_advantage`` and ``update`` are timed by wrapping those
+    methods of the trainer's own objects (nothing re-implemented); :meth:`close` unwraps them."""
 
     PHASES = ("collect", "hooks", "advantage", "update", "total")
 
     def __init__(self, trainer: OnPolicyTrainer, max_iterations: int = 1000):
+        if not hasattr(trainer, "step"):
+            raise RuntimeError(f"The package at {PACKAGE_ROOT} has no OnPolicyTrainer.step, which the benchmarks "
+                               "time: point OIRL_PACKAGE_ROOT at a snapshot of a commit that has it.")
         self.trainer = trainer
         cfg = trainer.config
+        # seeded as OnPolicyTrainer.train seeds a fresh run's collector
         self.collector = trainer.collector_fn(_seeded(trainer.env_fn, cfg.seed), trainer.actor, cfg.frames_per_batch,
                                               max_iterations * cfg.frames_per_batch, trainer.device)
         self._it = iter(self.collector)
-        self.normalizer = getattr(trainer.actor, "observation_normalizer", None)
+        self._spans: dict[str, tuple[float, float]] = {}
+        self._wrapped = [(trainer.loss, "compute_advantage", "advantage"), (trainer, "update", "update")]
+        for owner, method, phase in self._wrapped:
+            object.__setattr__(owner, method, self._timed(getattr(owner, method), phase))
         self.records: list[dict[str, float]] = []
 
+    def _timed(self, fn, phase: str):
+        def wrapper(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self._spans[phase] = (t0, time.perf_counter())
+
+        return wrapper
+
     def step(self, record: bool = True) -> dict[str, float]:
-        trainer = self.trainer
         c0 = time.process_time()
         t0 = time.perf_counter()
         batch = next(self._it)
         t1 = time.perf_counter()
-        if self.normalizer is not None:
-            self.normalizer.update(batch.get(trainer.actor.keys.observation_keys[0]))
-        for hook in trainer.batch_hooks:
-            hook(batch)
-        t2 = time.perf_counter()
-        trainer.loss.compute_advantage(batch)
-        t3 = time.perf_counter()
-        trainer.update(batch)
+        self._spans.clear()
+        self.trainer.step(batch)
         t4 = time.perf_counter()
-        rec = dict(zip(self.PHASES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0)), frames=batch.numel(),
+        (t2, _), (u0, _) = self._spans["advantage"], self._spans["update"]
+        rec = dict(zip(self.PHASES, (t1 - t0, t2 - t1, u0 - t2, t4 - u0, t4 - t0)), frames=batch.numel(),
                    cpu=time.process_time() - c0)
         if record:
             self.records.append(rec)
@@ -235,13 +245,16 @@ class IterationTimer:
                 "per_iter_s": [round(r["total"], 4) for r in recs]}
 
     def close(self) -> None:
+        for owner, method, _ in self._wrapped:
+            owner.__dict__.pop(method, None)  # back to the class's method
         self.collector.shutdown()
 
 
 def time_iterations(trainer: OnPolicyTrainer, *, warmup: int = 1, iterations: int | None = None,
                     seconds: float | None = None, max_iterations: int = 1000) -> dict[str, Any]:
-    """Run the trainer's iteration body; time ``iterations`` (or as many as fit in ``seconds``,
-    at least 2) after ``warmup`` untimed ones. Returns per-phase seconds per iteration."""
+    """Run the trainer's iteration (:meth:`OnPolicyTrainer.step` on collected batches); time ``iterations``
+    (or as many as fit in ``seconds``, at least 2) after ``warmup`` untimed ones. Returns per-phase
+    seconds per iteration."""
     timer = IterationTimer(trainer, max_iterations=warmup + (iterations or max_iterations))
     try:
         for _ in range(warmup):

@@ -24,7 +24,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 
@@ -35,6 +34,7 @@ import torch
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from torchrl_oirl.envs.locomotion import AntEnv, gymnasium_asset  # noqa: E402
+from torchrl_oirl.provenance import git_commit  # noqa: E402
 
 FRAME_SKIP = 5
 
@@ -102,14 +102,6 @@ def bench_gymnasium(seconds: float) -> float:
     return _timed(step, seconds)
 
 
-def _git_revision() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                              check=True, cwd=os.path.dirname(__file__)).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
@@ -135,7 +127,7 @@ def main() -> None:
 
     result = {
         "command": " ".join([os.path.relpath(sys.executable), *sys.argv]),
-        "git_rev": _git_revision(),
+        "git_rev": git_commit(mark_dirty=False),
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
                     "python": platform.python_version(), "mujoco": mujoco.__version__,
                     "torch": torch.__version__, "gymnasium": gymnasium.__version__},

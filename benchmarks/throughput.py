@@ -27,8 +27,9 @@ after one warm-up iteration:
   ``oirl_k4_depth1_all_roots`` expands every generated transition (2 × 2048 env steps per
   iteration with K > 1: both termination branches of every root).
 
-``phase_s_per_iter`` (seconds per iteration): ``collect``, ``hooks`` (normaliser update + batch hooks),
-``advantage``, ``update``, ``total`` for our rows; the oIRL rows split the hooks into ``discriminator``
+``phase_s_per_iter`` (seconds per iteration): ``collect``, ``hooks`` (batch checks + batch hooks),
+``advantage``, ``update`` (epochs + normaliser update), ``total`` for our rows (``_common.IterationTimer``
+around ``OnPolicyTrainer.step``); the oIRL rows split the hooks into ``discriminator``
 (the ``DiscriminatorHook`` call less its lookahead: expert/generated logits, backward, Adam, relabel) and
 ``lookahead`` (``RecursiveDiscriminatorLoss.lookahead_loss``: option/action sampling, state restore + env
 step, discriminator forward on the expanded states; its env part is ``lookahead_env_s_per_iter``), timed
@@ -448,7 +449,8 @@ def main() -> None:
                                     "wall-clock; cpu_ratio_* are ratios of these",
                      "each_row": "own subprocess; peak_rss_mb = ru_maxrss of that process",
                      "phase_s_per_iter": "seconds per timed iteration: collect / discriminator / lookahead / "
-                                         "update (+ advantage, hooks = normaliser update + batch hooks, total); "
+                                         "update (+ advantage, hooks = batch checks + batch hooks, total; update = "
+                                         "epochs + normaliser update: OnPolicyTrainer.step's phases); "
                                          "discriminator = DiscriminatorHook call less lookahead, lookahead = "
                                          "RecursiveDiscriminatorLoss.lookahead_loss (its EnvLookahead.step part: "
                                          "lookahead_env_s_per_iter); imitation_airl: SB3 collect_rollouts / "

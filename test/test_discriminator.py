@@ -318,7 +318,7 @@ def test_oirl_relabel_writes_f_minus_log_pi_without_gradient():
     actor = tabular_actor(k, torch.randn(k, N_CELLS, 4))
     critic = OptionCritic(OneHotIdentity(), k)
     disc = OptionAIRLDiscriminator(N_CELLS, k, gamma=0.9)
-    oirl = OIRLLoss(PPOCLoss(actor, critic), disc)
+    oirl = OIRLLoss(PPOCLoss(actor, critic, gamma=0.9), disc)
     batch = transitions(env, [0, 5, 6], [1, 2, 3], option=[0, 1, 1], log_pi=torch.tensor([-1.0, -2.0, -0.5]))
     batch["next", "reward"] = torch.full((3, 1), 7.0)
     oirl.relabel(batch)
@@ -327,10 +327,10 @@ def test_oirl_relabel_writes_f_minus_log_pi_without_gradient():
     torch.testing.assert_close(batch["next", "reward"].squeeze(-1), expected.detach())
     assert (batch["next", "env_reward"] == 7.0).all()
     assert not batch["next", "reward"].requires_grad
-    g = OIRLLoss(PPOCLoss(actor, critic), disc, reward_type="g").learned_reward(batch)
+    g = OIRLLoss(PPOCLoss(actor, critic, gamma=0.9), disc, reward_type="g").learned_reward(batch)
     torch.testing.assert_close(g.squeeze(-1), disc.reward(batch["observation"])[torch.arange(3), torch.tensor([0, 1, 1])].detach())
     with pytest.raises(ValueError, match="reward_type"):
-        OIRLLoss(PPOCLoss(actor, critic), disc, reward_type="bogus")
+        OIRLLoss(PPOCLoss(actor, critic, gamma=0.9), disc, reward_type="bogus")
 
 
 # ---------------------------------------------------------------------------- Theorem 1

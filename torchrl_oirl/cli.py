@@ -1,7 +1,8 @@
 """Typed dataclass configs as command lines, shared by every recipe.
 
 ``parse_config(MyConfig, presets={"paper": {...}})`` turns each field into ``--field``
-(type from the annotation, help from ``field(metadata={"help": ...})``), adds
+(type from the annotation, help from ``field(metadata={"help": ...})`` followed by the field's
+default, once), adds
 ``--preset NAME``, validates, prints and returns the config. An unknown flag or field is an
 error that names the closest known one.
 """
@@ -78,10 +79,11 @@ def parse_config(cls: type[T], argv: Sequence[str] | None = None, *, presets: di
     """Build ``cls`` from the command line (``argv=None`` reads ``sys.argv``)."""
     presets = presets or {}
     hints = typing.get_type_hints(cls)
-    parser = argparse.ArgumentParser(description=description or cls.__doc__,
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    # the plain formatter: each flag's help states the dataclass default itself (the parser's default is
+    # None, "not given", which ArgumentDefaultsHelpFormatter would append a second time)
+    parser = argparse.ArgumentParser(description=description or cls.__doc__)
     parser.add_argument("--preset", choices=sorted(presets), default=None,
-                        help="named group of settings applied before the other flags")
+                        help="named group of settings applied before the other flags (default: none)")
     flags = ["--preset"]
     for name, f in config_fields(cls).items():
         conv, nargs = _parser_type(hints[name])
@@ -89,8 +91,10 @@ def parse_config(cls: type[T], argv: Sequence[str] | None = None, *, presets: di
             f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
         names = [f"--{name.replace('_', '-')}"] + ([f"--{name}"] if "_" in name else [])
         flags += names
-        parser.add_argument(*names, dest=name, type=conv, nargs=nargs, default=None,
-                            help=f"{f.metadata.get('help', '')} (default: {default})")
+        text = f.metadata.get("help", "")
+        if "(default" not in text:  # a help that explains its default itself (e.g. "" = the bundled expert) keeps it
+            text = f"{text} (default: {default})"
+        parser.add_argument(*names, dest=name, type=conv, nargs=nargs, default=None, help=text)
     args, extra = parser.parse_known_args(argv)
     if extra:
         suggestions = "".join(_did_you_mean(a.split("=", 1)[0], flags) for a in extra if a.startswith("--"))

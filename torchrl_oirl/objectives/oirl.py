@@ -1,6 +1,7 @@
 """The generator side of oIRL: relabel a rollout with the learned per-option reward, then PPOC."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -19,6 +20,20 @@ _SHARED_KEYS = ("reward", "action", "option", "action_log_prob", "terminated")
 """Keys :class:`OIRLLoss` and its :class:`PPOCLoss` both read; ``OIRLLoss.set_keys`` forwards them."""
 
 
+def _check_gamma_agreement(discriminator: OptionAIRLDiscriminator, ppoc_loss: PPOCLoss) -> None:
+    """The discriminator's shaping f = g + γ·h(s') − h(s) recovers a reward only under the discount
+    the policy is trained with: its γ must be the PPOC loss's (the option-aware GAE's)."""
+    disc_gamma, ppoc_gamma = float(discriminator.gamma), float(ppoc_loss.gamma)
+    if not math.isclose(disc_gamma, ppoc_gamma, rel_tol=1e-9, abs_tol=1e-12):
+        raise ValueError(
+            f"OIRLLoss: the discriminator's gamma ({disc_gamma}, the discount of its shaping term "
+            f"f = g + gamma*h(s') - h(s)) differs from the PPOC loss's gamma ({ppoc_gamma}, the discount of its "
+            f"option-aware GAE): the learned reward is only a shaped reward under the policy's own discount. "
+            f"Build both with one value, e.g. OptionAIRLDiscriminator(..., gamma={ppoc_gamma}) or "
+            f"PPOCLoss(..., gamma={disc_gamma})."
+        )
+
+
 class OIRLLoss(LossModule):
     """PPOC on the learned reward r_ω = log D_ω − log(1 − D_ω) = f_ω(s, a, s') − log π_ω(a|s).
 
@@ -29,6 +44,9 @@ class OIRLLoss(LossModule):
 
     ``reward_type``: ``"airl"`` (f − log π, default), ``"f"`` (the shaped f alone) or
     ``"g"`` (the disentangled g_ω(s) alone).
+
+    The discriminator's ``gamma`` (inside f) and the PPOC loss's ``gamma`` (its GAE) must agree: a
+    ``ValueError`` names both otherwise.
 
     Composing both losses in your own loop (one oIRL iteration)::
 
@@ -91,6 +109,7 @@ class OIRLLoss(LossModule):
             raise ValueError(
                 f"discriminator has {discriminator.num_options} options, the PPOC loss {ppoc_loss.num_options}."
             )
+        _check_gamma_agreement(discriminator, ppoc_loss)
         self.ppoc_loss = ppoc_loss
         # read-only here (trained by RecursiveDiscriminatorLoss): referenced, not a submodule, so its
         # parameters are not this loss's; _apply still moves it with .to()/.double()

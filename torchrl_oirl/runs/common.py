@@ -1,9 +1,7 @@
 """Shared recipe plumbing: per-family defaults (the paper's two hyper-parameter tables), envs, policies."""
 from __future__ import annotations
 
-import subprocess
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from torchrl.envs import EnvBase
@@ -12,6 +10,7 @@ from torchrl_oirl.envs import make_env
 from torchrl_oirl.envs.option_carry import make_option_env
 from torchrl_oirl.envs.registry import _REGISTRY
 from torchrl_oirl.modules import make_option_actor_critic
+from torchrl_oirl.provenance import git_commit
 from torchrl_oirl.trainers import OnPolicyConfig
 
 __all__ = ["FamilyDefaults", "env_family", "family_defaults", "make_training_env", "build_policy",
@@ -32,7 +31,6 @@ class FamilyDefaults:
 # MuJoCo: the paper's Table "Policy optimisation parameters for MuJoCo"; MiniGrid: its MiniGrid table.
 _DEFAULTS = {
     "mujoco": FamilyDefaults(3e-4, 10, None, 2048, 8, True, "tanh_normal"),
-    "dmc": FamilyDefaults(3e-4, 10, None, 2048, 8, True, "tanh_normal"),
     "minigrid": FamilyDefaults(7e-4, 4, 256, 2048, 8, False, "categorical"),
     "toy": FamilyDefaults(3e-3, 4, 64, 256, 4, False, "categorical"),
 }
@@ -178,13 +176,3 @@ def make_collector_fn(kind: str = "single", num_workers: int = 2):
     return fn
 
 
-def git_commit() -> str:
-    """The checkout's commit (with ``-dirty`` if it has uncommitted changes), or ``unknown``."""
-    root = Path(__file__).resolve().parents[2]
-    try:
-        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True,
-                               text=True, check=True).stdout.strip()
-        return sha + ("-dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"

@@ -22,12 +22,12 @@ from torchrl_oirl.runs.common import (
     make_training_env,
     trainer_config,
 )
-from torchrl_oirl.trainers import OnPolicyTrainer, evaluate_policy, seed_everything
+from torchrl_oirl.trainers import OnPolicyConfig, OnPolicyTrainer, evaluate_policy, seed_everything
 from torchrl_oirl.trainers.option_stats import option_cell_counts, switch_proximity
 from torchrl_oirl.trainers.oirl_hook import DiscriminatorHook
 from torchrl_oirl.trainers.option_diversity import OptionDiversityHook
 
-__all__ = ["expert_demonstrations", "make_discriminator", "make_option_posterior", "train_oirl", "evaluate_on", "train_on_learned_reward",
+__all__ = ["expert_demonstrations", "make_discriminator", "make_option_posterior", "build_oirl", "train_oirl", "evaluate_on", "train_on_learned_reward",
            "default_cache_dir"]
 
 
@@ -80,21 +80,20 @@ def make_option_posterior(env_name: str, env, num_options: int, actor) -> Option
     return OptionPosterior(obs_dim, num_options, normalizer=actor.observation_normalizer)
 
 
-def train_oirl(*, env_name: str, demos, num_options: int, depth: int, total_frames: int, seed: int, run_dir: str | Path,
-               device: str = "cpu", logger: str = "csv", lookahead_samples: int | None = None, disc_steps: int = 1,
-               options: OptionSettings = OptionSettings(), lookahead_weighting: str = "balanced",
+def build_oirl(*, env_name: str, demos, num_options: int, depth: int, total_frames: int, seed: int,
+               run_dir: str | Path, device: str = "cpu", logger: str = "csv", lookahead_samples: int | None = None,
+               disc_steps: int = 1, options: OptionSettings = OptionSettings(), lookahead_weighting: str = "balanced",
                disc_lr: float = 1e-3, eval_episodes: int = 10, eval_every: int = 10, progress: bool = True,
                collector: str = "single", num_workers: int = 2, num_envs: int | None = None,
                hparams: dict[str, Any] | None = None, env_fn: Callable[[], EnvBase] | None = None,
                eval_env_fn: Callable[[], EnvBase] | None = None,
                lookahead_env_fn: Callable[[int], EnvBase] | None = None,
-               extra_batch_hooks: Sequence[Any] = ()) -> dict[str, Any]:
-    """Train oIRL (AIRL when ``num_options == 1 and depth == 0``) from ``demos``; resumes from ``run_dir``.
+               extra_batch_hooks: Sequence[Any] = (), config: OnPolicyConfig | None = None) -> dict[str, Any]:
+    """The pieces of one oIRL run, wired and not yet trained: ``actor``, ``critic``, ``discriminator``,
+    ``trainer`` (its ``train()`` runs the whole budget, its ``step(batch)`` one iteration) and ``arch``.
 
-    ``options`` says how the policy over options is trained (:class:`OptionSettings`), ``lookahead_weighting``
-    how the recursive loss weighs its classes (see :class:`RecursiveDiscriminatorLoss`). ``env_fn``,
-    ``eval_env_fn`` and ``lookahead_env_fn`` replace the registered ``env_name``'s envs (e.g. a generator on
-    random bodies); ``extra_batch_hooks`` run after the discriminator's."""
+    ``config`` replaces the env family's trainer settings (the benchmarks' fixed PPO settings); the other
+    arguments are :func:`train_oirl`'s."""
     seed_everything(seed)  # before the networks: their initial weights come from torch's generator
     n_envs = num_envs or family_defaults(env_name).num_envs
     env_fn = env_fn or (lambda: make_training_env(env_name, num_options, num_envs=n_envs))
@@ -112,16 +111,29 @@ def train_oirl(*, env_name: str, demos, num_options: int, depth: int, total_fram
     if options.diversity_coeff > 0 and num_options > 1:  # after the discriminator's relabelling
         hooks.append(OptionDiversityHook(make_option_posterior(env_name, env, num_options, actor), actor,
                                          coeff=options.diversity_coeff, reward_key=oirl.tensor_keys.reward))
+    env.close()
+    if config is None:
+        config = trainer_config(env_name, total_frames=total_frames, seed=seed, device=device, eval_every=eval_every,
+                                eval_episodes=eval_episodes, progress=progress, termination_lr=options.termination_lr)
     trainer = OnPolicyTrainer(
-        env_fn=env_fn, eval_env_fn=eval_fn, actor=actor, critic=critic, loss=oirl,
-        config=trainer_config(env_name, total_frames=total_frames, seed=seed, device=device, eval_every=eval_every,
-                              eval_episodes=eval_episodes, progress=progress, termination_lr=options.termination_lr),
+        env_fn=env_fn, eval_env_fn=eval_fn, actor=actor, critic=critic, loss=oirl, config=config,
         run_dir=run_dir, logger=logger, exp_name=Path(run_dir).name, batch_hooks=[*hooks, *extra_batch_hooks],
         collector_fn=make_collector_fn(collector, num_workers), hparams=hparams,
     )
-    history = trainer.train()
-    return {"actor": actor, "critic": critic, "discriminator": disc, "trainer": trainer, "history": history,
-            "arch": arch}
+    return {"actor": actor, "critic": critic, "discriminator": disc, "trainer": trainer, "arch": arch}
+
+
+def train_oirl(**kwargs) -> dict[str, Any]:
+    """Train oIRL (AIRL when ``num_options == 1 and depth == 0``) from ``demos``; resumes from ``run_dir``.
+
+    Takes :func:`build_oirl`'s arguments: ``options`` says how the policy over options is trained
+    (:class:`OptionSettings`), ``lookahead_weighting`` how the recursive loss weighs its classes (see
+    :class:`RecursiveDiscriminatorLoss`). ``env_fn``, ``eval_env_fn`` and ``lookahead_env_fn`` replace the
+    registered ``env_name``'s envs (e.g. a generator on random bodies); ``extra_batch_hooks`` run after the
+    discriminator's (and the diversity bonus's). Returns :func:`build_oirl`'s pieces and the ``history``."""
+    run = build_oirl(**kwargs)
+    run["history"] = run["trainer"].train()
+    return run
 
 
 def subtask_landmark(env_name: str) -> tuple[tuple[int, int], tuple[int, int]] | None:

@@ -52,7 +52,8 @@ __all__ = ["OIRLTrainingConfig", "TRAIN_FIELDS", "MissingExpertError", "method_n
 
 TRAIN_FIELDS = ("options", "depth", "airl_depth", "total_frames", "num_demos", "eval_episodes", "lookahead_samples", "disc_steps",
                 "deliberation_cost", "deliberation_cost_mode", "option_loss", "option_entropy_coeff",
-                "option_selection", "epsilon", "termination_lr", "lookahead_weighting", "disc_lr", "seed", "device", "logger", "collector", "num_workers", "progress")
+                "option_selection", "epsilon", "termination_lr", "diversity_coeff", "normalize_option_advantage",
+                "lookahead_weighting", "disc_lr", "seed", "device", "logger", "collector", "num_workers", "progress")
 """Config fields :func:`train_and_evaluate` and :func:`run_transfer_task` read."""
 
 EXPERT_ROW = "Expert (source policy)"
@@ -83,7 +84,12 @@ class OIRLTrainingConfig:
     option_selection: str = field(default="softmax", metadata={"help": "softmax (learned π_Ω) | epsilon_greedy "
                                                                         "(over Q(s, ω))"})
     epsilon: float = field(default=0.1, metadata={"help": "ε of epsilon_greedy option selection"})
-    termination_lr: float = field(default=0.0, metadata={"help": "termination head's step size (0 = the policy's)"})
+    termination_lr: float = field(default=0.0, metadata={"help": "termination head's step size (0 = the policy's); "
+                                                                  "when set, β reads stop-gradient trunk features"})
+    diversity_coeff: float = field(default=0.0, metadata={
+        "help": "λ of the mutual-information bonus λ·(log q(ω|s) − log p(ω)) between options and states (0 = off)"})
+    normalize_option_advantage: bool = field(default=True, metadata={
+        "help": "standardise π_Ω's advantage Q(s,ω) − V(s) over the decision points (clipped update)"})
     lookahead_weighting: str = field(default="balanced", metadata={
         "help": "balanced (generated class weighs as much as the expert's) | paper (the literal sum, which "
                 "biases the reward by -log(1+γ+…))"})

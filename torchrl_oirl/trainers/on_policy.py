@@ -6,8 +6,9 @@ One iteration::
     →  option-aware GAE  →  `epochs` passes of shuffled minibatches
     →  observation-normaliser update  →  log  →  checkpoint
 
-The loop is written out in :meth:`OnPolicyTrainer.train` so it reads top to bottom; the
-oIRL recipe plugs its discriminator in as a batch hook.
+:meth:`OnPolicyTrainer.step` is one iteration on a collected batch (hooks → advantages → epochs →
+normaliser update); :meth:`OnPolicyTrainer.train` collects, calls it, then evaluates, logs and
+checkpoints. The oIRL recipe plugs its discriminator in as a batch hook.
 
 Reproducibility: with the same config and seed a run is bit-identical on CPU, and a run killed
 at any moment and rerun resumes bit-identically: checkpoints carry the weights, optimisers, hook
@@ -181,6 +182,11 @@ class OnPolicyTrainer:
         >>> trainer = OnPolicyTrainer(env_fn=..., actor=actor, critic=critic, loss=PPOCLoss(actor, critic),
         ...                           config=OnPolicyConfig(total_frames=10_000), run_dir="runs/demo")  # doctest: +SKIP
         >>> history = trainer.train()  # doctest: +SKIP
+
+        Or collect yourself and train on each batch with :meth:`step` (no logging or checkpoints):
+
+        >>> for batch in Collector(env, actor, frames_per_batch=2048, total_frames=20_480):  # doctest: +SKIP
+        ...     metrics = trainer.step(batch)
     """
 
     def __init__(
@@ -363,6 +369,46 @@ class OnPolicyTrainer:
             i += size
         return metrics
 
+    def step(self, batch: TensorDictBase) -> dict[str, float]:
+        """One training iteration on an already collected ``batch`` (in place); returns its metrics.
+
+        In order: count the batch (``frames``, ``iteration``: what checkpoints and :meth:`train`'s budget
+        read, whichever loop drives the trainer), check it is finite
+        (:class:`NonFiniteBatchError`), episode and option statistics, the batch hooks (e.g. the
+        :class:`~torchrl_oirl.trainers.DiscriminatorHook`'s discriminator step and relabelling) and a
+        finiteness check of their reward, ``loss.compute_advantage``, the ``epochs`` of :meth:`update`,
+        then the observation normaliser's update. :meth:`train` calls it on every batch, and adds
+        evaluation, logging and checkpoints; a loop of your own can call it instead::
+
+            for batch in collector:
+                metrics = trainer.step(batch)
+
+        A loop that calls the pieces itself (hooks, ``compute_advantage``, :meth:`update`) must also
+        update the normaliser *after* the epochs:
+        ``actor.observation_normalizer.update(batch[actor.keys.observation_keys[0]])``. Without it
+        ``normalize_observations=True`` is silently inert (the statistics never move); before the epochs
+        it changes the policy between collection and scoring (PPO ratio ≠ 1 on the first minibatch).
+        A collector with worker processes also needs ``collector.update_policy_weights_()`` after each
+        step: the workers hold their own copy of the policy, normaliser included.
+        """
+        self.frames += batch.numel()
+        self.iteration += 1
+        self.completed = False
+        self._check_collected(batch)
+        metrics: dict[str, float] = {}
+        metrics.update(_episode_stats(batch))
+        metrics.update(option_batch_stats(batch, self.actor.num_options, self.actor.keys))
+        for hook in self.batch_hooks:
+            metrics.update(hook(batch))
+        if self.batch_hooks:
+            self._check_relabelled(batch)
+        self.loss.compute_advantage(batch)
+        metrics.update(self.update(batch))
+        # after the update: the batch is collected and re-scored with the same statistics (PPO
+        # ratio 1 on the first minibatch, up to float32 rounding); the next collection sees these
+        self._update_normalizer(batch)
+        return metrics
+
     def evaluate(self, env: EnvBase) -> dict[str, float]:
         self.actor.eval()
         res = evaluate_policy(env, self.actor, self.config.eval_episodes, deterministic=True)
@@ -398,22 +444,7 @@ class OnPolicyTrainer:
         try:
             for batch in self._batches(collector):
                 t_iter = time.perf_counter()
-                self.frames += batch.numel()
-                self.iteration += 1
-                self.completed = False
-                self._check_collected(batch)
-                metrics: dict[str, float] = {}
-                metrics.update(_episode_stats(batch))
-                metrics.update(option_batch_stats(batch, self.actor.num_options, self.actor.keys))
-                for hook in self.batch_hooks:
-                    metrics.update(hook(batch))
-                if self.batch_hooks:
-                    self._check_relabelled(batch)
-                self.loss.compute_advantage(batch)
-                metrics.update(self.update(batch))
-                # after the update: the batch is collected and re-scored with the same statistics (PPO
-                # ratio 1 on the first minibatch, up to float32 rounding); the next collection sees these
-                self._update_normalizer(batch)
+                metrics = self.step(batch)
                 if not isinstance(collector, Collector):
                     # worker processes hold their own copy of the policy (normaliser buffers included)
                     collector.update_policy_weights_()

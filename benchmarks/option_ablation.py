@@ -36,6 +36,7 @@ this one stopped); checkpoints of unfinished runs live under ``--run-dir`` (resu
 machine). ``--workers 2`` runs two at a time (one per core), each in its own process.
 
     .venv/bin/python benchmarks/option_ablation.py --workers 2 --max-runs 8   # next 8 pending runs
+    .venv/bin/python benchmarks/option_ablation.py --phases task --mechanisms default slow_beta_high_entropy_mi
     .venv/bin/python benchmarks/option_ablation.py --report                   # table + JSON + plot
 
 The report marks itself partial until every run of the plan has a record.
@@ -122,8 +123,13 @@ def train_one(run: dict, records: Path, run_dir: Path, eval_episodes: int) -> di
 
 def run_pending(args) -> None:
     pending = pending_runs(plan(), args.records, run_key)
-    if args.envs:
-        pending = [r for r in pending if r["env"] in args.envs]
+    for field, wanted in (("env", args.envs), ("phase", args.phases), ("mechanism", args.mechanisms)):
+        if wanted:
+            unknown = set(wanted) - {r[field] for r in plan()}
+            if unknown:
+                raise SystemExit(f"--{field}s: {sorted(unknown)} is not in the plan; known: "
+                                 f"{sorted({r[field] for r in plan()})}")
+            pending = [r for r in pending if r[field] in wanted]
     pending = pending[: args.max_runs] if args.max_runs else pending
     print(f"{len(pending)} pending run(s) to do now; {args.workers} at a time", flush=True)
     for env in sorted({r["env"] for r in pending}):
@@ -217,6 +223,8 @@ def main(argv=None) -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--max-runs", type=int, default=0, help="at most this many pending runs now (0: all)")
     p.add_argument("--envs", nargs="*", default=[], help="only these envs")
+    p.add_argument("--phases", nargs="*", default=[], help="only these phases (usage, task)")
+    p.add_argument("--mechanisms", nargs="*", default=[], help="only these mechanisms")
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--report", action="store_true", help="only write the table of the finished runs")
     p.add_argument("--one", default="", help=argparse.SUPPRESS)  # a worker: one run, given as JSON

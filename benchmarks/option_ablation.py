@@ -54,6 +54,7 @@ from _common import ROOT, command_line, git_head, set_threads
 from run_plan import append_manifest, load_records, pending_runs, run_workers, write_json_atomic
 
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl
+from torchrl_oirl.runs.option_maps import plot_option_maps
 from torchrl_oirl.runs.option_settings import PAPER_OPTIONS, OptionSettings
 
 MECHANISMS: dict[str, OptionSettings] = {
@@ -183,6 +184,15 @@ def report(args) -> dict:
     write_json_atomic(args.out, result | {"table": table})
     args.out.with_suffix(".md").write_text(f"# Option ablation ({status})\n\nTargets: {TARGETS}.\n\n{table}\n")
     plot(rows, args.out.with_suffix(".png"), status)
+    # the option on the grid cells, per maze task: the lowest seed of each mechanism
+    for env, k, frames in sorted({(r["env"], r["K"], r["frames"]) for r in records if r.get("option_map")}):
+        first: dict[str, dict] = {}
+        for r in sorted(records, key=lambda r: r["seed"]):
+            if (r["env"], r["K"], r["frames"]) == (env, k, frames) and r.get("option_map"):
+                first.setdefault(r["mechanism"], r)
+        maps = {f"{m} (s{r['seed']})": r["option_map"] for m, r in sorted(first.items())}
+        plot_option_maps(args.out.parent / f"option_map_{env}_K{k}_f{frames}.png", maps,
+                         f"{env}, K={k}, {frames} steps: option per cell in 10 deterministic evaluation episodes")
     return result
 
 

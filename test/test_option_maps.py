@@ -1,0 +1,28 @@
+"""The option on the grid cells: evaluate_on's option_map on the MiniGrid mazes and its plot."""
+import torch
+
+from torchrl_oirl.modules import make_option_actor_critic
+from torchrl_oirl.runs import make_training_env
+from torchrl_oirl.runs.oirl import evaluate_on, subtask_landmark
+from torchrl_oirl.runs.option_maps import plot_option_maps
+
+
+def test_option_map_counts_every_step_in_its_cell_and_plots(tmp_path):
+    torch.manual_seed(0)
+    actor, _ = make_option_actor_critic(make_training_env("LavaCrossing-M", 2, num_envs=2, seed=0), 2)
+    res = evaluate_on("LavaCrossing-M", actor, 4, seed=0, deterministic=False)
+    m = res["option_map"]
+    counts = torch.tensor(m["cell_counts"])
+    assert counts.shape == (2, 9, 9)
+    assert int(counts.sum()) == sum(len(t) for t in res["option_traces"])  # 4 ≤ 8 kept traces: all of them
+    assert int(counts[:, 1, 1].sum()) >= 4  # every episode starts in (1, 1)
+    assert m["landmark"] == [4, 4] and m["switch_proximity"]["switches"] >= 0
+    plot_option_maps(tmp_path / "map.png", {"random": m}, "t")
+    assert (tmp_path / "map.png").stat().st_size > 0
+
+
+def test_subtask_landmarks():
+    assert subtask_landmark("LavaCrossing-R") == ((7, 4), (9, 9))
+    assert subtask_landmark("FlowerMaze-R") == ((6, 1), (11, 11))
+    assert subtask_landmark("FlowerMaze-T") == ((9, 4), (11, 11))
+    assert subtask_landmark("Ant") is None

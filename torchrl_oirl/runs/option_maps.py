@@ -1,0 +1,54 @@
+"""Where on a maze each option is used: the option maps of :func:`torchrl_oirl.runs.oirl.evaluate_on`."""
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["plot_option_maps"]
+
+
+def plot_option_maps(path: str | Path, option_maps: dict[str, dict], title: str) -> None:
+    """One panel per entry: every visited cell coloured by the option used most there, its opacity the
+    share of that option's steps in the cell (a cell used half by each option is faint); the number is the
+    cell's visits; the sub-task boundary (``option_map["landmark"]``) is outlined, with the share of
+    switches near it against random switching in the panel's title."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from matplotlib.patches import Rectangle
+
+    maps = {name: m for name, m in option_maps.items() if m}
+    if not maps:
+        return
+    cols = min(len(maps), 4)
+    rows = -(-len(maps) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.4 * rows), squeeze=False)
+    for ax in axes.flat[len(maps):]:
+        ax.axis("off")
+    for ax, (name, m) in zip(axes.flat, maps.items()):
+        counts = np.asarray(m["cell_counts"], dtype=float)  # [K, H, W]
+        k, height, width = counts.shape
+        visits = counts.sum(0)
+        cmap = plt.get_cmap("tab10", max(k, 2))
+        rgba = np.ones((height, width, 4))
+        for y in range(height):
+            for x in range(width):
+                if visits[y, x] > 0:
+                    top = int(counts[:, y, x].argmax())
+                    rgba[y, x] = (*cmap(top)[:3], counts[top, y, x] / visits[y, x])
+                    ax.text(x, y, f"{int(visits[y, x])}", ha="center", va="center", fontsize=5)
+        ax.imshow(rgba, interpolation="nearest")
+        lx, ly = m["landmark"]
+        ax.add_patch(Rectangle((lx - 0.5, ly - 0.5), 1, 1, fill=False, lw=2, ec="k"))
+        prox = m["switch_proximity"]
+        near = "–" if prox["switches"] == 0 else f"{prox['near_fraction']:.2f}"
+        ax.set_title(f"{name}\n{prox['switches']} switches, near boundary {near} "
+                     f"(random {prox['uniform_fraction']:.2f})", fontsize=7)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

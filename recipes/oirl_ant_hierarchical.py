@@ -20,15 +20,12 @@ from dataclasses import dataclass, field
 import torch
 
 from torchrl_oirl.cli import save_config
-from torchrl_oirl.runs.transfer import (
-    OIRLTrainingConfig,
-    resolve_experts,
-    run_recipe,
-    run_transfer_task,
-    sweep_run_dir,
-    validate_training_fields,
-    write_transfer_report,
-)
+from torchrl_oirl.runs.config import OIRLTrainingConfig
+from torchrl_oirl.runs.entry import run_recipe
+from torchrl_oirl.runs.experts import resolve_experts
+from torchrl_oirl.runs.sweep import sweep_run_dir
+from torchrl_oirl.runs.transfer import run_transfer_task
+from torchrl_oirl.runs.transfer_report import write_transfer_report
 
 TASKS = ("AntMaze", "AntPush")
 BODIES = ("Big", "Amputated")
@@ -51,7 +48,7 @@ class OIRLAntHierarchicalConfig(OIRLTrainingConfig):
                          metadata={"help": "where runs, checkpoints and results go"})
 
     def validate(self) -> None:
-        validate_training_fields(self)
+        super().validate()
         if not self.tasks or any(t not in TASKS for t in self.tasks):
             raise ValueError(f"tasks must be among {list(TASKS)}, got {self.tasks}")
         if not self.bodies or any(b not in BODIES for b in self.bodies):

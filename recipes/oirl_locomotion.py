@@ -22,23 +22,16 @@ import torch
 
 from torchrl_oirl.cli import save_config
 from torchrl_oirl.runs import git_commit
+from torchrl_oirl.runs.config import OIRLTrainingConfig
 from torchrl_oirl.runs.curves import mean_curve, plot_curve_panels
+from torchrl_oirl.runs.entry import recipe_command, run_recipe
+from torchrl_oirl.runs.experts import resolve_experts
+from torchrl_oirl.runs.logs import log_plots
+from torchrl_oirl.runs.methods import EXPERT_ROW, method_depth, method_name, method_run_dir
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations
 from torchrl_oirl.runs.report import format_table, plot_option_usage, write_json, write_table_csv
-from torchrl_oirl.runs.transfer import (
-    EXPERT_ROW,
-    OIRLTrainingConfig,
-    log_plots,
-    method_depth,
-    method_name,
-    method_run_dir,
-    recipe_command,
-    resolve_experts,
-    run_recipe,
-    sweep_run_dir,
-    train_and_evaluate,
-    validate_training_fields,
-)
+from torchrl_oirl.runs.sweep import sweep_run_dir
+from torchrl_oirl.runs.transfer import train_and_evaluate
 
 CURVES = {
     "train/episode_return": "ground-truth return of the training episodes",
@@ -63,7 +56,7 @@ class OIRLLocomotionConfig(OIRLTrainingConfig):
     run_dir: str = field(default="runs/oirl_locomotion", metadata={"help": "where runs, checkpoints and results go"})
 
     def validate(self) -> None:
-        validate_training_fields(self)
+        super().validate()
         if not self.envs:
             raise ValueError("envs must name at least one env")
         if self.num_seeds < 1 or self.eval_every < 0:

@@ -20,15 +20,12 @@ from dataclasses import dataclass, field
 import torch
 
 from torchrl_oirl.cli import save_config
-from torchrl_oirl.runs.transfer import (
-    OIRLTrainingConfig,
-    resolve_experts,
-    run_recipe,
-    run_transfer_task,
-    sweep_run_dir,
-    validate_training_fields,
-    write_transfer_report,
-)
+from torchrl_oirl.runs.config import OIRLTrainingConfig
+from torchrl_oirl.runs.entry import run_recipe
+from torchrl_oirl.runs.experts import resolve_experts
+from torchrl_oirl.runs.sweep import sweep_run_dir
+from torchrl_oirl.runs.transfer import run_transfer_task
+from torchrl_oirl.runs.transfer_report import write_transfer_report
 
 TASKS = {
     "LavaCrossing": ("LavaCrossing-M", "LavaCrossing-R"),
@@ -52,7 +49,7 @@ class OIRLMiniGridConfig(OIRLTrainingConfig):
     run_dir: str = field(default="runs/oirl_minigrid", metadata={"help": "where runs, checkpoints and results go"})
 
     def validate(self) -> None:
-        validate_training_fields(self)
+        super().validate()
         unknown = [t for t in self.tasks if t not in TASKS]
         if not self.tasks or unknown:
             raise ValueError(f"tasks must be among {sorted(TASKS)}, got {self.tasks}")

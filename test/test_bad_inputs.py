@@ -233,7 +233,7 @@ CASES = [
          r"Unknown environment 'Antt'", r"did you mean 'Ant'\?"),
     Case("env-unknown-name-recipe-cli", lambda c, t: _recipe("oirl_ant").main(
         ["--source-env", "Antt", "--run-dir", str(t / "r")]), SystemExit,
-         r"Unknown environment 'Antt'", r"did you mean 'Ant'\?", owner="runs/transfer.py (validate_training_fields)"),
+         r"Unknown environment 'Antt'", r"did you mean 'Ant'\?", owner="runs/config.py (validate_training_fields)"),
     Case("env-unknown-parameter-mujoco", lambda c, t: make_env("Ant", leg_length=2), TypeError,
          r"Unknown parameter\(s\) \['leg_length'\] for environment 'Ant'", r"accepted: \["),
     Case("env-unknown-parameter-minigrid", lambda c, t: make_env("LavaCrossing-M", sise=5), ValueError,
@@ -267,13 +267,13 @@ CASES = [
          r"lookahead_samples must be >= 1, got -1", r"None"  # the way to expand every transition
          , owner="objectives/discriminator_loss.py"),
     Case("lookahead-samples-negative-cli", lambda c, t: _recipe("oirl_minigrid").main(["--lookahead-samples", "-1"]),
-         SystemExit, r"lookahead_samples must be >= 0.*got -1", r">= 0", owner="runs/transfer.py"),
+         SystemExit, r"lookahead_samples must be >= 0.*got -1", r">= 0", owner="runs/config.py"),
     Case("total-frames-negative-cli", lambda c, t: _recipe("oirl_minigrid").main(["--total-frames", "-5"]),
-         SystemExit, r"total_frames must be >= 1, got -5", r">= 1", owner="runs/transfer.py"),
+         SystemExit, r"total_frames must be >= 1, got -5", r">= 1", owner="runs/config.py"),
     Case("num-demos-zero-cli", lambda c, t: _recipe("oirl_ant").main(["--num-demos", "0"]), SystemExit,
-         r"num_demos must be >= 1, got 0", r">= 1", owner="runs/transfer.py"),
+         r"num_demos must be >= 1, got 0", r">= 1", owner="runs/config.py"),
     Case("eval-episodes-zero-cli", lambda c, t: _recipe("oirl_ant").main(["--eval-episodes", "0"]), SystemExit,
-         r"eval_episodes must be >= 1, got 0", r">= 1", owner="runs/transfer.py"),
+         r"eval_episodes must be >= 1, got 0", r">= 1", owner="runs/config.py"),
     Case("total-frames-negative-expert-cli", lambda c, t: _recipe("train_expert").main(
         ["--env", ENV, "--total-frames", "-5"]), SystemExit, r"total_frames must be >= 1, got -5", r">= 1",
          owner="recipes/train_expert.py"),

@@ -149,7 +149,7 @@ def test_oirl_ant_hierarchical(tmp_path, capsys):
 def test_missing_expert_names_train_expert(recipe, tmp_path, capsys, monkeypatch):
     env = {"oirl_ant_hierarchical": ["--tasks", "AntPush"], "oirl_locomotion": ["--envs", "Walker2d"]}[recipe]
     # as if nothing were bundled, so the test does not depend on which experts ship
-    monkeypatch.setattr("torchrl_oirl.runs.transfer.bundled_experts", lambda: [])
+    monkeypatch.setattr("torchrl_oirl.runs.experts.bundled_experts", lambda: [])
     with pytest.raises(SystemExit) as err:
         _recipe(recipe).main(["--preset", "smoke", *env, "--run-dir", str(tmp_path / "r")])
     msg = str(err.value)

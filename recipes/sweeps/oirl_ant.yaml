@@ -16,7 +16,7 @@ name: oirl-ant-transfer
 project: torchrl-oirl
 method: grid
 metric:
-  # mean direct-transfer return over the target bodies (torchrl_oirl.runs.transfer.train_and_evaluate logs it)
+  # mean direct-transfer return over the target bodies (torchrl_oirl.runs.transfer.evaluate_transfer logs it)
   name: transfer/return_mean
   goal: maximize
 parameters:

@@ -1,0 +1,41 @@
+"""Which expert each source env's demonstrations come from: the one given, else the bundled one."""
+from __future__ import annotations
+
+from typing import Sequence
+
+from torchrl_oirl.experts import bundled_experts, expert_path
+
+__all__ = ["MissingExpertError", "resolve_experts"]
+
+
+class MissingExpertError(FileNotFoundError):
+    """No expert for a source env: none bundled and none given (or the given file is missing)."""
+
+
+def resolve_experts(source_envs: Sequence[str], given: Sequence[str]) -> list[str]:
+    """One expert (bundled name or ``.pt`` path) per source env: ``given`` in order, else the bundled one.
+
+    Raises :class:`MissingExpertError` naming ``recipes/train_expert.py`` when an env has no
+    bundled expert and none was given, or a given file does not exist.
+    """
+    if given and len(given) != len(source_envs):
+        raise MissingExpertError(
+            f"--expert takes one expert per source env ({', '.join(source_envs)}), got {len(given)}: {list(given)}.")
+    out = []
+    for i, env in enumerate(source_envs):
+        train = (f"train one with\n  python recipes/train_expert.py --env {env} --export experts/{env}.pt\n"
+                 f"then pass it with --expert")
+        if given:
+            try:
+                expert_path(given[i])
+            except FileNotFoundError as err:
+                raise MissingExpertError(f"{err}\nFor {env}, {train}.") from None
+            out.append(given[i])
+        elif env in bundled_experts():
+            out.append(env)
+        else:
+            bundled = ", ".join(bundled_experts()) or "none"
+            raise MissingExpertError(
+                f"No expert for {env}: none is bundled with torchrl_oirl (bundled: {bundled}). First {train} "
+                f"experts/{env}.pt" + (" (one --expert per source env, in order)." if len(source_envs) > 1 else "."))
+    return out

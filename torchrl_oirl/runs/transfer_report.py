@@ -1,0 +1,108 @@
+"""The transfer recipes' report: one or more :class:`~torchrl_oirl.runs.task.TransferTask` as the
+paper's table (rows: methods, columns: the envs a recipe names), the option-usage and
+reward-transfer tables, ``transfer_table.{txt,csv}``, PNG plots and ``results.json``."""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, Sequence
+
+from torchrl_oirl.runs.common import git_commit
+from torchrl_oirl.runs.curves import learning_curve
+from torchrl_oirl.runs.entry import recipe_command
+from torchrl_oirl.runs.logs import log_plots, log_table
+from torchrl_oirl.runs.report import (
+    format_table,
+    plot_learning_curves,
+    plot_option_usage,
+    plot_transfer_bars,
+    write_json,
+    write_table_csv,
+    write_text,
+)
+from torchrl_oirl.runs.task import TransferTask
+
+__all__ = ["write_transfer_report", "option_usage_table"]
+
+
+def _cell(v: dict, digits: int) -> str:
+    return f"{v['mean']:.{digits}f} ± {v['std']:.{digits}f}"
+
+
+def _usage_cell(stats: dict) -> str:
+    shares = "/".join(f"{100 * x:.0f}" for x in stats["option_share"])
+    return f"{shares} % · {stats['switches_per_episode']:.1f} sw"
+
+
+def option_usage_table(tasks: Sequence[TransferTask], columns: Sequence[str]) -> dict[str, dict[str, str]]:
+    """``rows[method][env]``: share of steps per option and switches per episode of the evaluation
+    episodes behind each cell of the transfer table (methods with K > 1 only)."""
+    rows: dict[str, dict[str, str]] = {}
+    for task in tasks:
+        for row, cells in task.values.items():
+            for env, v in cells.items():
+                if env in columns and "options" in v:
+                    rows.setdefault(row, {})[env] = _usage_cell(v["options"])
+    return rows
+
+
+def write_transfer_report(root: str | Path, cfg, tasks: Sequence[TransferTask], *, columns: Sequence[str], title: str,
+                          digits: int = 1, t0: float | None = None, curve_key: str = "train/env_reward_mean",
+                          curve_label: str = "ground-truth reward per step (training batches)") -> dict[str, Any]:
+    """Print and write the transfer table of ``tasks`` (``columns``: the envs shown, in order),
+    ``transfer_table.{txt,csv}``, ``transfer.png`` (bars), ``learning_curves.png``,
+    ``option_usage.png`` and ``results.json`` under ``root``; returns the results dict."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    table: dict[str, dict[str, str]] = {}
+    values: dict[str, dict[str, tuple[float, float]]] = {}
+    for task in tasks:
+        for row, cells in task.values.items():
+            for env, v in cells.items():
+                if env in columns:
+                    table.setdefault(row, {})[env] = _cell(v, digits)
+                    values.setdefault(row, {})[env] = (v["mean"], v["std"])
+    text = format_table(table, columns, title)
+    merged: dict[str, dict[str, str]] = {}
+    for task in tasks:
+        for name, per in task.reward_transfer.items():
+            merged.setdefault(name, {}).update({t: _cell(v, digits) for t, v in per.items()})
+    rt_text = ""
+    if merged:
+        rt_cols = [c for c in columns if any(c in r for r in merged.values())]
+        rt_text = format_table(merged, rt_cols, "Reward transfer: PPO on the target with the learned reward "
+                                                "(ground-truth return)")
+    usage = option_usage_table(tasks, columns)
+    usage_text = format_table(usage, columns, "Option usage in those episodes: % of steps per option, switches "
+                                              "per episode") if usage else ""
+    body = "\n\n".join(t for t in (text, usage_text, rt_text) if t)
+    print("\n" + body)
+    write_table_csv(root / "transfer_table.csv", table, columns)
+    write_text(root / "transfer_table.txt", body + "\n")
+    log_table(table, columns, cfg.logger)
+
+    many = len(tasks) > 1
+    curves = {(f"{name}, {task.source}" if many else name): learning_curve(hist, curve_key)
+              for task in tasks for name, hist in task.histories.items()}
+    traces = {(f"{name}, {task.targets[-1] if task.targets else task.source}" if many else name): tr
+              for task in tasks for name, tr in task.traces.items()}
+    sources = ", ".join(task.source for task in tasks)
+    plots = [root / "transfer.png", root / "learning_curves.png", root / "option_usage.png"]
+    plot_transfer_bars(plots[0], values, "Direct policy transfer")
+    plot_learning_curves(plots[1], curves, curve_label, f"oIRL on {sources}")
+    plot_option_usage(plots[2], traces, "active option in evaluation episodes (last target)")
+    log_plots(plots, cfg.logger)
+    result = {
+        "config": asdict(cfg), "command": recipe_command(), "commit": git_commit(),
+        "seconds": time.time() - t0 if t0 is not None else None,
+        "tasks": [task.record() for task in tasks],
+        "direct_transfer": {row: {env: {"mean": m, "std": s} for env, (m, s) in cells.items()}
+                            for row, cells in values.items()},
+        "table": text, "option_usage_table": usage_text, "reward_transfer_table": rt_text,
+    }
+    if len(tasks) == 1:  # one task: its records at the top level too (the layout of oirl_ant's results.json)
+        result.update({"expert": tasks[0].expert, "demos": tasks[0].demos, "reward_transfer": tasks[0].reward_transfer})
+    write_json(root / "results.json", result)
+    print(f"\nresults: {root / 'results.json'}" + (f" ({result['seconds']:.0f} s)" if t0 is not None else ""))
+    return result

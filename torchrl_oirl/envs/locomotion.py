@@ -113,7 +113,8 @@ class AntEnv(MujocoBatchEnv):
     (gymnasium's Ant-v5).
 
     Args:
-        num_envs, seed, device, max_episode_steps (1000), frame_skip (5): see
+        num_envs, seed, device, max_episode_steps (1000), frame_skip (5), and as keywords
+            stepper, sim_threads and the render options: see
             :class:`~torchrl_oirl.envs.mujoco_base.MujocoBatchEnv`.
         morphology: body edits of :mod:`torchrl_oirl.envs.morphology`, applied in order
             (to change the body of a built env, append a

@@ -27,7 +27,8 @@ class EnvLookahead:
     ``env_fn(num_envs)`` builds an env supporting ``reset(td, set_state=True)`` whose
     ``state_keys`` (e.g. ``("sim_state", "step_count")``) are what the collector stored.
     Each lookahead level is one batched ``reset(set_state=True)`` + one batched ``step``, never
-    a Python loop per sample. Batches are padded (repeated rows, dropped afterwards) to an env
+    a Python loop per sample (for the MuJoCo envs the step is one ``mujoco.batch`` call over all rows,
+    see ``MujocoBatchEnv``'s ``stepper``). Batches are padded (repeated rows, dropped afterwards) to an env
     already built when one is at most 1/8 larger, otherwise to a new env of the next multiple of
     ``pad_to``; the ``max_cached_envs`` most recently used envs are kept. So the few sizes a run
     needs (one per recursion level, varying a little with terminations) are built once — building

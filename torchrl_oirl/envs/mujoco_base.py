@@ -5,6 +5,15 @@
 every MuJoCo task in this library (Ant and its morphologies, HalfCheetah,
 Walker2d, Ant-Maze, Ant-Push).
 
+Stepping (``stepper=``): by default one ``mujoco.batch.Batch.step`` call advances all
+rows in C, on ``sim_threads`` threads, directly on the ``"sim_state"`` rows (the
+Batch's state *is* ``mjSTATE_INTEGRATION``); ``stepper="loop"`` is the Python loop of
+``mj_step`` over the rows' ``MjData``. Both give bit-identical results. (``mujoco.rollout``
+does not fit: its states exclude the solver warm start, so neither ``"sim_state"`` nor
+bit-exact continuation could be kept.) Derived quantities that observations need
+(``needs_forward``, e.g. the Ant's contact forces, which ``Batch`` cannot compute) are
+recomputed per row in its ``MjData``, as the loop does.
+
 State contract (other components rely on these exact names):
 
 * ``"sim_state"``: float64 ``[num_envs, D]``, the MuJoCo integration state
@@ -52,7 +61,15 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-__all__ = ["MujocoBatchEnv", "RenderingUnavailableError", "STATE_SIGNATURE"]
+try:  # many simulations stepped in C on a thread pool (in mujoco 4.1.0)
+    from mujoco import batch as _mj_batch
+except ImportError:  # pragma: no cover - older mujoco
+    _mj_batch = None
+
+__all__ = ["MujocoBatchEnv", "RenderingUnavailableError", "STATE_SIGNATURE", "STEPPERS"]
+
+#: Ways :class:`MujocoBatchEnv` can advance its rows (the ``stepper`` argument).
+STEPPERS = ("batch", "loop")
 
 #: The MuJoCo state signature behind ``"sim_state"``.
 STATE_SIGNATURE = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -94,6 +111,24 @@ def _incompatibility(reference: mujoco.MjModel, model: mujoco.MjModel) -> str:
     return ""
 
 
+def _check_stepper(stepper: str | None, sim_threads: int) -> str:
+    """The validated ``stepper`` (``None``: ``"batch"`` where mujoco has it, else ``"loop"``)."""
+    if stepper is None:
+        stepper = "loop" if _mj_batch is None else "batch"
+    if stepper not in STEPPERS:
+        raise ValueError(f"stepper must be one of {STEPPERS}, got {stepper!r}.")
+    if stepper == "batch" and _mj_batch is None:
+        raise ValueError(
+            f"stepper='batch' needs mujoco.batch, which the installed mujoco {mujoco.__version__} "
+            "lacks (4.1.0 has it): upgrade mujoco or pass stepper='loop'."
+        )
+    if not isinstance(sim_threads, int) or isinstance(sim_threads, bool) or sim_threads < 0:
+        raise ValueError(f"sim_threads must be an integer >= 0 (0: one per CPU), got {sim_threads!r}.")
+    if stepper == "loop" and sim_threads != 1:
+        raise ValueError(f"sim_threads={sim_threads} needs stepper='batch' (the loop stepper runs on one thread).")
+    return stepper
+
+
 def _state_offset(model: mujoco.MjModel, component: mujoco.mjtState) -> int:
     # mj_getState writes the components in increasing bit order, so a
     # component starts after all lower-bit components of the signature.
@@ -124,6 +159,14 @@ class MujocoBatchEnv(EnvBase):
         render_height, render_width: default size of :meth:`render` images.
         camera: default camera name or id for :meth:`render` (``-1`` is the
             free camera; a missing name falls back to it).
+        stepper: how the rows are advanced. ``"batch"`` (default where the installed
+            mujoco has ``mujoco.batch``, as 4.1.0 does): one ``mujoco.batch.Batch.step`` call
+            runs every row's ``frame_skip`` substeps in C, on ``sim_threads`` threads,
+            straight on the ``"sim_state"`` rows. ``"loop"``: a Python loop of
+            ``mj_step`` over one ``MjData`` per row. Both give bit-identical
+            observations, rewards and states (``test/test_stepper_equivalence.py``).
+        sim_threads: threads of the ``"batch"`` stepper, the caller's included
+            (``0``: one per CPU). Keep 1 when several env processes share the CPUs.
 
     Keys: ``"observation"`` float32 ``[num_envs, obs_dim]``, ``"action"``
     float32 bounded by the actuators' ``ctrlrange``, ``"reward"`` float32,
@@ -169,6 +212,8 @@ class MujocoBatchEnv(EnvBase):
         render_height: int = 240,
         render_width: int = 320,
         camera: str | int = "track",
+        stepper: str | None = None,
+        sim_threads: int = 1,
     ) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}.")
@@ -178,6 +223,8 @@ class MujocoBatchEnv(EnvBase):
             raise ValueError(
                 f"max_episode_steps must be a positive integer, got {max_episode_steps!r}."
             )
+        self.stepper = _check_stepper(stepper, sim_threads)
+        self.sim_threads = sim_threads
         super().__init__(device=device if device is not None else "cpu",
                          batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
@@ -199,12 +246,7 @@ class MujocoBatchEnv(EnvBase):
         # The model each row simulates: `model` for all, until set_model(model, rows=...).
         self._models = [model] * num_envs
         self._state_dim = mujoco.mj_stateSize(model, STATE_SIGNATURE)
-        qpos_at = _state_offset(model, mujoco.mjtState.mjSTATE_QPOS)
-        qvel_at = _state_offset(model, mujoco.mjtState.mjSTATE_QVEL)
-        # Current state of every env; qpos/qvel are views into it.
-        self._state = np.zeros((num_envs, self._state_dim), dtype=np.float64)
-        self._qpos = self._state[:, qpos_at : qpos_at + model.nq]
-        self._qvel = self._state[:, qvel_at : qvel_at + model.nv]
+        self._make_state_buffers(np.zeros((num_envs, self._state_dim), dtype=np.float64))
         self._step_count = np.zeros(num_envs, dtype=np.int64)
         self._setup_model()
         self._make_specs()
@@ -212,6 +254,54 @@ class MujocoBatchEnv(EnvBase):
         for i in range(num_envs):
             self._sync(i)
         self._obs = self._make_observation(self._qpos, self._qvel)
+
+    def _make_state_buffers(self, state: np.ndarray) -> None:
+        """Hold ``state`` (``[num_envs, D]``) as the current state, with its qpos/qvel/ctrl views.
+
+        With the batch stepper the buffer *is* the ``Batch``'s state rows, which it steps in
+        place; ``_state`` is then only ever written in place, never rebound.
+        """
+        model = self.model
+        if self.stepper == "batch":
+            self._batch = _mj_batch.Batch(model, self.num_envs, self.sim_threads)
+            self._sync_batch_models()
+            self._batch.state[:] = state
+            state = self._batch.state
+        else:
+            self._batch = None
+        self._state = state
+        qpos_at = _state_offset(model, mujoco.mjtState.mjSTATE_QPOS)
+        qvel_at = _state_offset(model, mujoco.mjtState.mjSTATE_QVEL)
+        ctrl_at = _state_offset(model, mujoco.mjtState.mjSTATE_CTRL)
+        self._qpos = state[:, qpos_at : qpos_at + model.nq]
+        self._qvel = state[:, qvel_at : qvel_at + model.nv]
+        self._ctrl = state[:, ctrl_at : ctrl_at + model.nu]
+        # The MjData lag the state rows after a batch step that skipped mj_forward.
+        self._datas_stale = False
+
+    def _sync_batch_models(self) -> None:
+        """Tell the batch which model each row simulates (set_model(rows=...))."""
+        if self._batch is None:
+            return
+        models = getattr(self, "_models", None)
+        if models is None or all(m is self.model for m in models):
+            self._batch.set_models(None)
+        else:
+            self._batch.set_models(list(models))
+
+    def __getstate__(self) -> dict:
+        # A mujoco.batch.Batch does not pickle, and the qpos/qvel/ctrl views would come
+        # back as copies: drop them and rebuild them from a copy of the state.
+        state = super().__getstate__()
+        for key in ("_batch", "_qpos", "_qvel", "_ctrl"):
+            state.pop(key, None)
+        state["_state"] = np.array(self._state)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        super().__setstate__(state)
+        self._make_state_buffers(state["_state"])
+        self._datas_stale = True  # the MjData came back as pickled; reload them on use
 
     # ------------------------------------------------------------------
     # Task hooks
@@ -265,8 +355,19 @@ class MujocoBatchEnv(EnvBase):
 
     @property
     def datas(self) -> Sequence[mujoco.MjData]:
-        """The per-env ``MjData`` (read them; write state only through reset)."""
+        """The per-env ``MjData`` at the current state (read them; write state only through
+        reset). With the batch stepper they are brought up to date (``mj_forward``) here."""
+        self._refresh_datas()
         return tuple(self._datas)
+
+    def _refresh_datas(self) -> None:
+        """Load the current state rows into the MjData if a batch step left them behind."""
+        if not self._datas_stale:
+            return
+        for i, (model, data) in enumerate(zip(self._models, self._datas)):
+            mujoco.mj_setState(model, data, self._state[i], STATE_SIGNATURE)
+            mujoco.mj_forward(model, data)
+        self._datas_stale = False
 
     def _state_specs(self) -> dict:
         n = self.num_envs
@@ -390,6 +491,7 @@ class MujocoBatchEnv(EnvBase):
             raise ValueError(f"rows must be indices in [0, {self.num_envs}) or a bool mask, got {rows.tolist()}.")
         for i in rows.tolist():
             self._models[i] = model
+        self._sync_batch_models()
 
     def add_reset_hook(self, hook) -> None:
         """Run ``hook(env, tensordict, mask, set_state=..., rng=...)`` at the start of every reset.
@@ -445,6 +547,18 @@ class MujocoBatchEnv(EnvBase):
             )
         action = action.to("cpu", torch.float64).numpy()
         prev_qpos = self._qpos.copy()
+        if self._batch is not None:
+            self._step_batch(action)
+        else:
+            self._step_loop(action)
+        self._step_count += 1
+        reward = self._compute_reward(prev_qpos, self._qpos, self._qvel, action)
+        terminated = np.asarray(self._compute_terminated(self._qpos, self._qvel), dtype=bool)
+        truncated = self._step_count >= self.max_episode_steps
+        self._obs = self._make_observation(self._qpos, self._qvel)
+        return self._output(reward, terminated, truncated)
+
+    def _step_loop(self, action: np.ndarray) -> None:
         state, nstep = self._state, self.frame_skip
         forward, rne = self.needs_forward, self.needs_contact_forces
         read_derived = self._read_derived
@@ -459,12 +573,25 @@ class MujocoBatchEnv(EnvBase):
                     mujoco.mj_rnePostConstraint(model, data)
                 read_derived(i, data)
             mujoco.mj_getState(model, data, state[i], STATE_SIGNATURE)
-        self._step_count += 1
-        reward = self._compute_reward(prev_qpos, self._qpos, self._qvel, action)
-        terminated = np.asarray(self._compute_terminated(self._qpos, self._qvel), dtype=bool)
-        truncated = self._step_count >= self.max_episode_steps
-        self._obs = self._make_observation(self._qpos, self._qvel)
-        return self._output(reward, terminated, truncated)
+
+    def _step_batch(self, action: np.ndarray) -> None:
+        # ctrl is part of the state rows: writing it there is data.ctrl[:] = action.
+        self._ctrl[:] = action
+        # The same mj_step calls as the loop, on the state rows in place (bit-identical).
+        self._batch.step(nstep=self.frame_skip)
+        if not self.needs_forward:
+            self._datas_stale = True
+            return
+        # Derived quantities at the new state: the Batch cannot run mj_rnePostConstraint
+        # (cfrc_ext), so recompute them in the rows' own MjData, as the loop does.
+        state, rne, read_derived = self._state, self.needs_contact_forces, self._read_derived
+        for i, (model, data) in enumerate(zip(self._models, self._datas)):
+            mujoco.mj_setState(model, data, state[i], STATE_SIGNATURE)
+            mujoco.mj_forward(model, data)
+            if rne:
+                mujoco.mj_rnePostConstraint(model, data)
+            read_derived(i, data)
+        self._datas_stale = False
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         set_state = bool(kwargs.get("set_state", False))
@@ -513,9 +640,15 @@ class MujocoBatchEnv(EnvBase):
         step_count = step_count.detach().reshape(self.num_envs).cpu().numpy().astype(np.int64)
         if (step_count[mask] < 0).any():
             raise ValueError(f"'step_count' must be >= 0, got {step_count[mask].tolist()}.")
-        for i in np.flatnonzero(mask):
-            mujoco.mj_setState(self._models[i], self._datas[i], sim_state[i], STATE_SIGNATURE)
-            self._sync(i)
+        if self._batch is not None and not self.needs_forward:
+            # Observations read only the state rows and the batch steps from them: copy the
+            # rows in, no MjData round trip (what the lookahead does at every level).
+            self._state[mask] = sim_state[mask]
+            self._datas_stale = True
+        else:
+            for i in np.flatnonzero(mask):
+                mujoco.mj_setState(self._models[i], self._datas[i], sim_state[i], STATE_SIGNATURE)
+                self._sync(i)
         self._step_count[mask] = step_count[mask]
 
     def _set_seed(self, seed: int | None) -> None:
@@ -572,6 +705,7 @@ class MujocoBatchEnv(EnvBase):
                 raise RenderingUnavailableError(_GL_FAILURE) from err
             self._renderers[size] = renderer
         cam = self._camera_id(camera)
+        self._refresh_datas()
         frames = np.empty((self.num_envs, *size, 3), dtype=np.uint8)
         for i, (model, data) in enumerate(zip(self._models, self._datas)):
             # Derived positions may lag the state (mj_step); refresh them.

@@ -142,6 +142,25 @@ def _scale_capsule(spec: mujoco.MjSpec, geom_name: str, factor: float) -> None:
     geom.fromto = np.concatenate([start, start + factor * (end - start)])
 
 
+def _capsule_length(spec: mujoco.MjSpec, geom_name: str) -> float:
+    geom = spec.geom(geom_name)
+    if geom is None:
+        return 0.0  # _scale_capsule reports the missing geom
+    fromto = np.asarray(geom.fromto, dtype=np.float64)
+    return float(np.linalg.norm(fromto[3:] - fromto[:3]))
+
+
+def _joint_limit_sine(spec: mujoco.MjSpec, joint_name: str) -> float:
+    """sin of the smallest bend the joint's range forces (0 for an unlimited or a 0-including range)."""
+    joint = spec.joint(joint_name)
+    if joint is None:
+        return 0.0
+    low, high = (np.deg2rad(v) if spec.compiler.degree else v for v in np.asarray(joint.range, dtype=np.float64))
+    if low <= 0.0 <= high or low == high == 0.0:
+        return 0.0
+    return float(np.sin(min(abs(low), abs(high))))
+
+
 class MorphologyEdit(abc.ABC):
     """Edits an Ant ``MjSpec`` in place; subclasses are small frozen (hashable) dataclasses.
 
@@ -157,6 +176,12 @@ class MorphologyEdit(abc.ABC):
 @dataclass(frozen=True)
 class ScaleLowerLegs(MorphologyEdit):
     """Scale the length of the lower legs (ankle capsules) by ``scale``.
+
+    A longer lower leg also lifts the torso's start by the leg's extra vertical reach at its ankle's joint
+    limit: ant.xml starts every ankle at 0°, outside its 30–70° range, so the limit bends the legs down in
+    the first steps, and a doubled leg would start ~0.28 below the floor and throw the body up (measured
+    for BigAnt: torso 0.75 → 3.5 with zero actions, out of its healthy range, every episode over after
+    7–10 steps). With the lift the feet keep the Ant's clearance.
 
     Args:
         scale: length factor, positive (2.0 gives the paper's BigAnt).
@@ -181,8 +206,15 @@ class ScaleLowerLegs(MorphologyEdit):
         object.__setattr__(self, "legs", names)
 
     def __call__(self, spec: mujoco.MjSpec) -> None:
+        lift = 0.0
         for leg in self.legs:
-            _scale_capsule(spec, LEGS[leg].ankle_geom, self.scale)
+            parts = LEGS[leg]
+            extra = (self.scale - 1.0) * _capsule_length(spec, parts.ankle_geom)
+            _scale_capsule(spec, parts.ankle_geom, self.scale)
+            lift = max(lift, extra * _joint_limit_sine(spec, parts.ankle_joint))
+        if lift > 0:
+            torso = spec.body("torso")
+            torso.pos = np.asarray(torso.pos, dtype=np.float64) + np.array([0.0, 0.0, lift])
 
 
 @dataclass(frozen=True)

@@ -102,7 +102,8 @@ def _incompatibility(reference: mujoco.MjModel, model: mujoco.MjModel) -> str:
     if _layout(model) != _layout(reference):
         diff = [n for n, a, b in zip(_SIZE_FIELDS, _layout(reference), _layout(model)) if a != b]
         return f"its sizes differ ({', '.join(diff[:6])})"
-    for name in ("body_parentid", "jnt_type", "jnt_qposadr", "jnt_dofadr", "actuator_trnid", "qpos0",
+    # qpos0 may differ: a row starts from its own body's qpos0 (a longer-legged body starts higher)
+    for name in ("body_parentid", "jnt_type", "jnt_qposadr", "jnt_dofadr", "actuator_trnid",
                  "actuator_ctrlrange", "actuator_ctrllimited"):
         if not np.array_equal(getattr(model, name), getattr(reference, name)):
             return f"its {name} differs"
@@ -457,9 +458,10 @@ class MujocoBatchEnv(EnvBase):
 
         ``rows`` (indices or a bool mask): only those rows simulate ``model`` from now on,
         keeping their current state until their next reset or restore. ``model`` must have the
-        layout of :attr:`model` (same sizes, tree, ``qpos0``, timestep and actuator ranges: an
-        edit of geometry or masses), which the specs and the task's indices come from; the
-        rows' ``MjData`` are reused (same sizes, the same results as fresh ones).
+        layout of :attr:`model` (same sizes, tree, timestep and actuator ranges: an
+        edit of geometry, masses or start pose), which the specs and the task's indices come from; the
+        rows' ``MjData`` are reused (same sizes, the same results as fresh ones). A row resets to its own
+        model's ``qpos0`` (plus the env's reset noise).
         """
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a compiled mujoco.MjModel, got {type(model).__name__}.")
@@ -479,7 +481,7 @@ class MujocoBatchEnv(EnvBase):
         if problem:
             raise ValueError(
                 f"set_model(model, rows=...) needs a model with the layout of env.model, but {problem}. "
-                "A row may only change the body's geometry or masses; to change the structure, swap "
+                "A row may only change the body's geometry, masses or start pose; to change the structure, swap "
                 "the model of every row with set_model(model)."
             )
         rows = np.asarray(rows).reshape(-1)
@@ -607,6 +609,8 @@ class MujocoBatchEnv(EnvBase):
                 data = self._datas[i]
                 mujoco.mj_resetData(self._models[i], data)
                 qpos, qvel = self._sample_initial_qpos_qvel(self._rng)
+                if self._models[i] is not self.model:  # a row with its own body starts from its own qpos0
+                    qpos = qpos + (self._models[i].qpos0 - self.model.qpos0)
                 data.qpos[:] = qpos
                 data.qvel[:] = qvel
                 self._sync(i)

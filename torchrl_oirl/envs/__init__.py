@@ -12,6 +12,7 @@ from torchrl_oirl.envs.registry import make_env, register_env, registered_envs
 import torchrl_oirl.envs.mujoco_envs  # noqa: F401
 import torchrl_oirl.envs.minigrid_envs  # noqa: F401
 import torchrl_oirl.envs.gridworld  # noqa: F401
+import torchrl_oirl.envs.ant_goal  # noqa: F401
 from torchrl_oirl.envs.lookahead import EnvLookahead
 from torchrl_oirl.envs.morphology import LowerLegDistribution
 from torchrl_oirl.envs.morphology_transforms import AmputatedAnt, BigAnt, MorphologyTransform, RandomMorphology

@@ -75,6 +75,10 @@ def load_expert(name_or_path: str | Path, env: EnvBase, *, env_name: str | None 
     except Exception as err:
         raise ValueError(f"Expert file {path} is corrupt or not safely loadable ({type(err).__name__}: {err}); "
                          f"{again}.") from err
+    if isinstance(blob, dict) and blob.get("kind") == "waypoint":  # a locomotion skill steered by a planner
+        from torchrl_oirl.experts.waypoint import load_waypoint_expert
+
+        return load_waypoint_expert(path, env, env_name=env_name)
     if not isinstance(blob, dict) or blob.get("format") != EXPERT_FORMAT:
         raise ValueError(f"{path} is not a torchrl-oirl expert file (format {EXPERT_FORMAT}): pass a file written by "
                          f"save_expert or recipes/train_expert.py --export, or {again}.")

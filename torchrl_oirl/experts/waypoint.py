@@ -1,0 +1,550 @@
+"""Waypoint experts for Ant-Maze and Ant-Push: a goal-reaching Ant policy steered by a planner.
+
+The expert is a composition, as a roboticist would build it::
+
+    maze observation ──► torso (x, y), [block (x, y)] ──► WaypointPlanner ──► waypoint (x, y)
+          │                                                                       │
+          └──► the Ant's 105 entries ──► goal_observation_from_ant(·, torso, waypoint) ──► locomotion policy ──► action
+
+* the **locomotion policy** is a PPO policy (an :class:`~torchrl_oirl.modules.OptionActor` with one
+  option) trained on :class:`~torchrl_oirl.envs.ant_goal.AntGoalEnv`'s dense "move toward this point"
+  reward (``recipes/train_goal_ant.py``), one per body (``AntGoal``, ``BigAntGoal``, ``AmputatedAntGoal``);
+* the **planner** knows the layout of :mod:`torchrl_oirl.envs.ant_maze` and is a pure function of the
+  current state (no memory, so the expert is a Markov policy and restored states replay exactly): it
+  follows a route through the maze's cells with pure pursuit, the waypoint being the point
+  ``lookahead`` metres further along the route than the torso's projection on it;
+* :class:`WaypointExpert` glues them as one TensorDict module that runs on the ``AntMaze`` / ``AntPush``
+  envs (``make_training_env(name, 1)``): it reads ``"observation"`` (and ``prev_option``/``is_init``,
+  passed to the locomotion policy) and writes ``"action"`` and the policy's other outputs, so
+  :func:`~torchrl_oirl.data.demos.collect_demonstrations` and
+  :func:`~torchrl_oirl.trainers.evaluate_policy` take it as they take an ``OptionActor``.
+
+Routes (world metres, default scalings; every point derives from the env's layout, so a
+``maze_scaling`` override scales them):
+
+* **Ant-Maze** (U-maze, scaling 3): the breadth-first route of cell centres from the start cell to
+  the goal cell, ``(0, 0) → (6, 0) → (6, 6) → (0, 6)``: along the bottom corridor, around the end of
+  the wall, back along the top corridor into the goal cell. Lookahead 2 m (2/3 of a cell).
+* **Ant-Push** (scaling 8), two routes chosen by the block's x:
+  while the block is not cleared (``block_x < block_x0 + clear_fraction·s``, 0.75·8 = 6 m), the approach
+  and push ``(0, 0) → (−8, 0) → (−8, 8) → (8, 8)``: left, up to the block's row, then right through
+  the block's cell, pushing it into the free cell on its right; once cleared,
+  ``(−8, 8) → (0, 8) → (0, 19)``: through the block's old cell, up through the cell (0, 16) to the goal.
+  Lookahead 3 m (3/8 of a cell).
+
+The observation mapping (explicit, tested): the maze observation is ``[torso x, torso y, Ant(105)]``
+(Ant-Push appends ``[block x, block y]``, see :data:`MAZE_TORSO_XY`, :data:`MAZE_ANT`,
+:data:`PUSH_BLOCK_XY`); the locomotion policy sees ``[Ant(105), egocentric(waypoint − torso)]``, the
+very observation ``AntGoal`` gives with its goal at the waypoint
+(:func:`~torchrl_oirl.envs.ant_goal.goal_observation_from_ant`).
+
+Files: :func:`save_waypoint_expert` writes ``<Env>.pt`` (the locomotion policy's weights and
+architecture, the planner's settings, the metadata; loaded with ``weights_only=True``) and
+``<Env>.json``; :func:`load_waypoint_expert` rebuilds the :class:`WaypointExpert`.
+
+Example:
+    >>> import torch
+    >>> planner = WaypointPlanner("AntMaze")
+    >>> planner.waypoint(torch.tensor([[0.0, 0.0], [6.0, 2.0], [3.0, 6.0]])).tolist()
+    [[2.0, 0.0], [6.0, 4.0], [1.0, 6.0]]
+"""
+from __future__ import annotations
+
+import json
+from collections import deque
+from pathlib import Path
+from typing import Any, Callable
+
+import mujoco
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from torchrl_oirl.data.demos import atomic_file
+from torchrl_oirl.envs.ant_goal import GOAL_OBSERVATION_CLIP, AntGoalEnv, goal_observation_from_ant
+from torchrl_oirl.envs.ant_maze import PUSH_MAZE, U_MAZE, AntMazeEnv, AntPushEnv
+from torchrl_oirl.envs.locomotion import ANT_OBS_DIM
+from torchrl_oirl.envs.mujoco_base import MujocoBatchEnv, _state_offset
+from torchrl_oirl.trainers.evaluation import episode_quotas
+
+__all__ = ["WaypointPlanner", "WaypointExpert", "pure_pursuit", "grid_route", "task_of", "body_prefix",
+           "maze_observation_parts", "save_waypoint_expert", "load_waypoint_expert", "is_waypoint_expert", "evaluate_success",
+           "success_fn", "MAZE_TORSO_XY", "MAZE_ANT", "PUSH_BLOCK_XY", "WAYPOINT_FORMAT", "TASKS"]
+
+TASKS = ("AntMaze", "AntPush")
+#: Torso (x, y) in an Ant-Maze / Ant-Push observation.
+MAZE_TORSO_XY = slice(0, 2)
+#: The 105-dim Ant observation (as in ``Ant`` / ``AntGoal``) inside a maze observation.
+MAZE_ANT = slice(2, 2 + ANT_OBS_DIM)
+#: Block (x, y) in an Ant-Push observation.
+PUSH_BLOCK_XY = slice(2 + ANT_OBS_DIM, 4 + ANT_OBS_DIM)
+#: Observation sizes of the two tasks (107, 109).
+MAZE_OBS_DIM = {"AntMaze": 2 + ANT_OBS_DIM, "AntPush": 4 + ANT_OBS_DIM}
+WAYPOINT_FORMAT = 1
+_BODY_PREFIXES = ("Big", "Amputated")
+_DEFAULT_LOOKAHEAD_CELLS = {"AntMaze": 2.0 / 3.0, "AntPush": 3.0 / 8.0}
+_ENV_CLASSES = {"AntMaze": AntMazeEnv, "AntPush": AntPushEnv}
+
+
+def task_of(env_name: str) -> str:
+    """``"AntMaze"`` / ``"AntPush"`` of a registered maze name with any body (``"BigAntPush"`` → ``"AntPush"``).
+
+    Example:
+        >>> task_of("AmputatedAntMaze"), task_of("AntPush")
+        ('AntMaze', 'AntPush')
+    """
+    name = env_name
+    for prefix in _BODY_PREFIXES:
+        if name.startswith(prefix + "Ant"):
+            name = name[len(prefix):]
+    if name not in TASKS:
+        raise ValueError(f"{env_name!r} is not an Ant-Maze / Ant-Push env: expected one of {list(TASKS)}, "
+                         f"optionally prefixed with a body ({', '.join(_BODY_PREFIXES)}).")
+    return name
+
+
+def body_prefix(body: str) -> str:
+    """The registry's name prefix of a body: ``"Ant"`` → ``""``, ``"BigAnt"`` → ``"Big"``.
+
+    Example:
+        >>> [body_prefix(b) + "AntGoal" for b in ("Ant", "BigAnt", "AmputatedAnt")]
+        ['AntGoal', 'BigAntGoal', 'AmputatedAntGoal']
+    """
+    if body == "Ant":
+        return ""
+    if body.endswith("Ant") and body[:-3] in _BODY_PREFIXES:
+        return body[:-3]
+    raise ValueError(f"Unknown body {body!r}: expected Ant, " + ", ".join(p + "Ant" for p in _BODY_PREFIXES) + ".")
+
+
+# ---------------------------------------------------------------- routes
+
+
+def _cells(structure, value) -> list[tuple[int, int]]:
+    return [(i, j) for i, row in enumerate(structure) for j, v in enumerate(row) if v == value]
+
+
+def grid_route(structure, start: tuple[int, int], goal: tuple[int, int],
+               blocked: tuple[tuple[int, int], ...] = ()) -> list[tuple[int, int]]:
+    """Shortest 4-connected route of cells ``(row, column)`` from ``start`` to ``goal`` through the cells
+    of ``structure`` that are not walls (``1``) nor in ``blocked`` (breadth-first; ties broken in the order
+    down, up, right, left of rows, then columns).
+
+    Example:
+        >>> from torchrl_oirl.envs.ant_maze import U_MAZE
+        >>> grid_route(U_MAZE, (1, 1), (3, 1))
+        [(1, 1), (1, 2), (1, 3), (2, 3), (3, 3), (3, 2), (3, 1)]
+    """
+    rows, cols = len(structure), len(structure[0])
+    free = {(i, j) for i in range(rows) for j in range(cols) if structure[i][j] != 1} - set(blocked)
+    if start not in free or goal not in free:
+        raise ValueError(f"start {start} and goal {goal} must be free cells of the layout.")
+    parent = {start: None}
+    queue = deque([start])
+    while queue:
+        cell = queue.popleft()
+        if cell == goal:
+            break
+        i, j = cell
+        for nxt in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
+            if nxt in free and nxt not in parent:
+                parent[nxt] = cell
+                queue.append(nxt)
+    if goal not in parent:
+        raise ValueError(f"no route from {start} to {goal} in the layout.")
+    route, cell = [], goal
+    while cell is not None:
+        route.append(cell)
+        cell = parent[cell]
+    return route[::-1]
+
+
+def _corners(points: list[np.ndarray]) -> list[np.ndarray]:
+    """Drop the points in the middle of straight runs (keeps the route's corners and ends)."""
+    out = [points[0]]
+    for prev, cur, nxt in zip(points, points[1:], points[2:]):
+        a, b = cur - prev, nxt - cur
+        if abs(a[0] * b[1] - a[1] * b[0]) > 1e-9 or float(a @ b) < 0:
+            out.append(cur)
+    out.append(points[-1])
+    return out
+
+
+def pure_pursuit(route: torch.Tensor, xy: torch.Tensor, lookahead: float) -> torch.Tensor:
+    """The point ``lookahead`` metres along the polyline ``route`` (``[P, 2]``) beyond the projection of
+    each ``xy`` (``[..., 2]``) on it (clamped at the route's end): ``[..., 2]``.
+
+    Example:
+        >>> import torch
+        >>> route = torch.tensor([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0]])
+        >>> pure_pursuit(route, torch.tensor([[1.0, 0.5], [3.5, 0.0], [4.0, 3.5]]), 1.0).tolist()
+        [[2.0, 0.0], [4.0, 0.5], [4.0, 4.0]]
+    """
+    route = route.to(xy.dtype).to(xy.device)
+    a, b = route[:-1], route[1:]
+    seg = b - a                                           # [S, 2]
+    length = seg.norm(dim=-1)                             # [S]
+    start = torch.cat([length.new_zeros(1), length.cumsum(0)])  # arc length at each point, [P]
+    rel = xy.unsqueeze(-2) - a                            # [..., S, 2]
+    t = ((rel * seg).sum(-1) / length.clamp_min(1e-12) ** 2).clamp(0.0, 1.0)
+    dist = (rel - t.unsqueeze(-1) * seg).norm(dim=-1)     # [..., S]
+    k = dist.argmin(-1, keepdim=True)                     # the nearest segment (first one on ties)
+    arc = start[:-1].expand_as(t).gather(-1, k) + t.gather(-1, k) * length.expand_as(t).gather(-1, k)
+    target = (arc + lookahead).clamp(max=float(start[-1]))          # [..., 1]
+    j = (torch.searchsorted(start.contiguous(), target.contiguous(), right=True) - 1).clamp(0, len(seg) - 1)
+    frac = ((target - start[j]) / length[j].clamp_min(1e-12)).clamp(0.0, 1.0)
+    return a[j.squeeze(-1)] + frac * seg[j.squeeze(-1)]
+
+
+class WaypointPlanner:
+    """The current waypoint on Ant-Maze / Ant-Push from the torso's (and block's) position.
+
+    Args:
+        task: ``"AntMaze"`` or ``"AntPush"`` (a body-prefixed name such as ``"BigAntMaze"`` is accepted).
+        maze_scaling: the env's cell size (``None``: the task's default, 3 or 8 m).
+        lookahead: pure-pursuit distance in metres (``None``: 2/3 of a cell on Ant-Maze, 3/8 on Ant-Push,
+            i.e. 2 m and 3 m).
+        clear_fraction: Ant-Push only: the block counts as pushed out of the way once it has moved
+            this many cells to the right (0.75: its left face is then 2 m right of the passage's axis).
+
+    The routes are in :attr:`routes` (world metres); see the module docstring for what they are and why.
+
+    Example:
+        >>> import torch
+        >>> push = WaypointPlanner("AntPush")
+        >>> [r.tolist() for r in push.routes.values()]
+        [[[0.0, 0.0], [-8.0, 0.0], [-8.0, 8.0], [8.0, 8.0]], [[-8.0, 8.0], [0.0, 8.0], [0.0, 19.0]]]
+        >>> torso = torch.tensor([[0.0, 0.0], [-1.0, 8.0]])
+        >>> push.waypoint(torso, block_xy=torch.tensor([[0.0, 8.0], [6.5, 8.0]])).tolist()  # push, then cleared
+        [[-3.0, 0.0], [0.0, 10.0]]
+    """
+
+    def __init__(self, task: str, *, maze_scaling: float | None = None, lookahead: float | None = None,
+                 clear_fraction: float = 0.75) -> None:
+        self.task = task_of(task)
+        cls = _ENV_CLASSES[self.task]
+        s = float(cls.DEFAULT_SCALING if maze_scaling is None else maze_scaling)
+        if not (np.isfinite(s) and s > 0):
+            raise ValueError(f"maze_scaling must be a positive number, got {maze_scaling!r}.")
+        self.maze_scaling = s
+        self.lookahead = float(_DEFAULT_LOOKAHEAD_CELLS[self.task] * s if lookahead is None else lookahead)
+        if not (np.isfinite(self.lookahead) and self.lookahead > 0):
+            raise ValueError(f"lookahead must be a positive number of metres, got {lookahead!r}.")
+        self.clear_fraction = float(clear_fraction)
+        structure = cls.STRUCTURE
+        (ri, rj), = _cells(structure, "r")
+
+        def center(cell) -> np.ndarray:  # AntMazeEnv.cell_center
+            return np.array([cell[1] - rj, cell[0] - ri], dtype=np.float64) * s
+
+        if self.task == "AntMaze":
+            (goal_cell,) = _cells(structure, "g")
+            self.goal = center(goal_cell)
+            route = [center(c) for c in grid_route(structure, (ri, rj), goal_cell)]
+            self.routes = {"route": _as_route(_corners(route))}
+            self.block_start = None
+        else:
+            (bi, bj), = _cells(structure, "B")
+            left, right = (bi, bj - 1), (bi, bj + 1)
+            for cell in (left, right):
+                if structure[cell[0]][cell[1]] == 1:
+                    raise ValueError(f"Ant-Push planner: the cell {cell} beside the block must be free.")
+            self.goal = np.asarray(AntPushEnv.GOAL_CELLS, dtype=np.float64) * s
+            self.block_start = center((bi, bj))
+            goal_cell = (int(round(self.goal[1] / s)) + ri, int(round(self.goal[0] / s)) + rj)
+            # 1. to the block's left side without touching it, 2. through its cell to the right (the push)
+            approach = [center(c) for c in grid_route(structure, (ri, rj), left, blocked=((bi, bj),))]
+            approach.append(center(right))
+            # 3. once it is out of the way: from its left side through its old cell to the goal
+            after = [center(c) for c in grid_route(structure, left, goal_cell, blocked=(right,))]
+            after.append(self.goal)
+            self.routes = {"approach": _as_route(_corners(approach)), "after": _as_route(_corners(after))}
+
+    def config(self) -> dict[str, Any]:
+        """Everything that rebuilds this planner (``WaypointPlanner(**config)``)."""
+        return {"task": self.task, "maze_scaling": self.maze_scaling, "lookahead": self.lookahead,
+                "clear_fraction": self.clear_fraction}
+
+    @classmethod
+    def for_env(cls, env: EnvBase, **kwargs) -> "WaypointPlanner":
+        """The planner of a built Ant-Maze / Ant-Push env (its task and ``maze_scaling``)."""
+        base = _base_env(env)
+        if not isinstance(base, AntMazeEnv):
+            raise TypeError(f"WaypointPlanner.for_env needs an AntMazeEnv / AntPushEnv, got {type(base).__name__}.")
+        task = "AntPush" if isinstance(base, AntPushEnv) else "AntMaze"
+        return cls(task, maze_scaling=base.maze_scaling, **kwargs)
+
+    def cleared(self, block_xy: torch.Tensor) -> torch.Tensor:
+        """Ant-Push: bool ``[...]``, the block has been pushed out of the passage."""
+        return block_xy[..., 0] >= float(self.block_start[0]) + self.clear_fraction * self.maze_scaling
+
+    def waypoint(self, torso_xy: torch.Tensor, block_xy: torch.Tensor | None = None) -> torch.Tensor:
+        """The waypoint ``[..., 2]`` for torsos at ``torso_xy`` (``[..., 2]``; Ant-Push also needs ``block_xy``)."""
+        if self.task == "AntMaze":
+            return pure_pursuit(self.routes["route"], torso_xy, self.lookahead)
+        if block_xy is None:
+            raise ValueError("The Ant-Push planner needs the block's position (block_xy).")
+        push = pure_pursuit(self.routes["approach"], torso_xy, self.lookahead)
+        after = pure_pursuit(self.routes["after"], torso_xy, self.lookahead)
+        return torch.where(self.cleared(block_xy).unsqueeze(-1), after, push)
+
+    __call__ = waypoint
+
+    def __repr__(self) -> str:
+        return f"WaypointPlanner({', '.join(f'{k}={v!r}' for k, v in self.config().items())})"
+
+
+def _as_route(points: list[np.ndarray]) -> torch.Tensor:
+    return torch.as_tensor(np.stack(points), dtype=torch.float64) + 0.0  # + 0.0: no -0.0 in reprs
+
+
+# ---------------------------------------------------------------- the composed expert
+
+
+def maze_observation_parts(observation: torch.Tensor, task: str):
+    """``(torso_xy, ant_obs, block_xy)`` of an Ant-Maze / Ant-Push observation (``block_xy`` is ``None``
+    on Ant-Maze); checks the observation's size.
+
+    Example:
+        >>> import torch
+        >>> xy, ant, block = maze_observation_parts(torch.arange(109.0), "AntPush")
+        >>> xy.tolist(), ant.shape, block.tolist()
+        ([0.0, 1.0], torch.Size([105]), [107.0, 108.0])
+    """
+    task = task_of(task)
+    want = MAZE_OBS_DIM[task]
+    if observation.shape[-1] != want:
+        raise ValueError(f"A {task} observation has {want} entries ([torso x, y], the Ant's 105"
+                         f"{', [block x, y]' if task == 'AntPush' else ''}), got {observation.shape[-1]}: run the "
+                         f"expert on the {task} env it was built for.")
+    block = observation[..., PUSH_BLOCK_XY] if task == "AntPush" else None
+    return observation[..., MAZE_TORSO_XY], observation[..., MAZE_ANT], block
+
+
+class WaypointExpert(TensorDictModuleBase):
+    """The composed expert: :class:`WaypointPlanner` + goal-reaching locomotion policy, on Ant-Maze / Ant-Push.
+
+    Args:
+        planner: the task's :class:`WaypointPlanner`.
+        locomotion: the goal-reaching policy (an :class:`~torchrl_oirl.modules.OptionActor` trained on
+            ``AntGoal`` or a body variant; it reads ``"observation"``, 107 entries).
+        goal_observation_clip: the ``AntGoal`` env's ``goal_observation_clip`` the policy was trained with.
+        write_waypoint: also write the waypoint under ``"waypoint"`` (for plots; off by default so that
+            demonstrations hold only what the env produces and the action).
+
+    Reads ``"observation"`` (the maze's), ``prev_option`` and ``is_init``; writes what the locomotion policy
+    writes (``"action"``, ``"option"`` = 0, log-probabilities, ...). ``num_options`` and ``keys`` are the
+    locomotion policy's, so the library's evaluation and demonstration code treat it as an expert actor.
+
+    Example:
+        >>> from torchrl_oirl.runs import build_policy, make_training_env
+        >>> goal_env = make_training_env("AntGoal", 1, num_envs=2, seed=0)
+        >>> policy, _, _ = build_policy(goal_env, 1, "AntGoal")   # untrained, for the example
+        >>> maze = make_training_env("AntMaze", 1, num_envs=2, seed=0)
+        >>> expert = WaypointExpert(WaypointPlanner("AntMaze"), policy)
+        >>> td = expert(maze.reset())
+        >>> td["action"].shape, bool(maze.action_spec.is_in(td["action"]))
+        (torch.Size([2, 8]), True)
+    """
+
+    def __init__(self, planner: WaypointPlanner, locomotion, *, goal_observation_clip: float | None = GOAL_OBSERVATION_CLIP,
+                 write_waypoint: bool = False) -> None:
+        super().__init__()
+        self.planner = planner
+        self.locomotion = locomotion
+        self.goal_observation_clip = goal_observation_clip
+        self.write_waypoint = write_waypoint
+        self.keys = locomotion.keys
+        self.num_options = locomotion.num_options
+        if list(self.keys.observation_keys) != ["observation"]:
+            raise ValueError(f"The locomotion policy must read 'observation', it reads {self.keys.observation_keys}.")
+        self.in_keys = ["observation", self.keys.prev_option, self.keys.is_init]
+        self.out_keys = list(locomotion.out_keys) + (["waypoint"] if write_waypoint else [])
+
+    @property
+    def observation_normalizer(self):
+        return getattr(self.locomotion, "observation_normalizer", None)
+
+    def goal_observation(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(goal policy observation [..., 107], waypoint [..., 2])`` from a maze observation."""
+        torso_xy, ant, block = maze_observation_parts(observation, self.planner.task)
+        xy = torso_xy.double()
+        waypoint = self.planner.waypoint(xy, None if block is None else block.double())
+        goal_obs = goal_observation_from_ant(ant, xy, waypoint, self.goal_observation_clip)
+        return goal_obs, waypoint.to(observation.dtype)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        keys = self.keys
+        goal_obs, waypoint = self.goal_observation(tensordict.get("observation"))
+        inner = TensorDict({"observation": goal_obs, keys.prev_option: tensordict.get(keys.prev_option),
+                            keys.is_init: tensordict.get(keys.is_init)},
+                           batch_size=tensordict.batch_size, device=tensordict.device)
+        inner = self.locomotion(inner)
+        for key in self.locomotion.out_keys:
+            tensordict.set(key, inner.get(key))
+        if self.write_waypoint:
+            tensordict.set("waypoint", waypoint)
+        return tensordict
+
+
+# ---------------------------------------------------------------- files
+
+
+def save_waypoint_expert(path: str | Path, locomotion, *, env_name: str, goal_env_name: str, arch: dict[str, Any],
+                         planner: WaypointPlanner, goal_observation_clip: float | None = GOAL_OBSERVATION_CLIP,
+                         metadata: dict[str, Any] | None = None) -> Path:
+    """Write the composed expert for ``env_name`` (e.g. ``"AntMaze"``) as ``path`` (.pt) and its ``.json``.
+
+    The ``.pt`` holds plain data only (``weights_only`` loadable): ``kind="waypoint"``, the env, the
+    planner's :meth:`~WaypointPlanner.config`, and under ``"locomotion"`` the goal env's name, the clip,
+    the :func:`~torchrl_oirl.modules.make_option_actor_critic` arguments (``arch``) and the weights. It has
+    no top-level ``"actor"``: the plain :func:`~torchrl_oirl.experts.load_expert` refuses it instead of
+    loading a goal policy as a maze policy. Files are replaced atomically."""
+    path = Path(path)
+    if task_of(env_name) != planner.task:
+        raise ValueError(f"The planner is for {planner.task}, the expert for {env_name!r}.")
+    meta = json.loads(json.dumps({"env": env_name, "kind": "waypoint", "goal_env": goal_env_name,
+                                  "planner": planner.config(), **(metadata or {})}, default=str))
+    state = {k: v.detach().cpu().clone() for k, v in locomotion.state_dict().items()}
+    blob = {"format": WAYPOINT_FORMAT, "kind": "waypoint", "env": env_name, "num_options": locomotion.num_options,
+            "planner": planner.config(),
+            "locomotion": {"env": goal_env_name, "goal_observation_clip": goal_observation_clip, "arch": dict(arch),
+                           "actor": state},
+            "metadata": meta}
+    with atomic_file(path) as tmp:
+        torch.save(blob, tmp)
+    with atomic_file(path.with_suffix(".json")) as tmp:
+        tmp.write_text(json.dumps(meta, indent=2))
+    return path
+
+
+def is_waypoint_expert(path: str | Path) -> bool:
+    """Whether ``path`` is a file written by :func:`save_waypoint_expert`."""
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:
+        return False
+    return isinstance(blob, dict) and blob.get("kind") == "waypoint"
+
+
+def load_waypoint_expert(path: str | Path, env: EnvBase | None = None, *,
+                         env_name: str | None = None) -> tuple[WaypointExpert, dict]:
+    """Rebuild the :class:`WaypointExpert` of ``path``; returns ``(expert, metadata)``.
+
+    ``env`` (the maze env it will run on, optional) and ``env_name`` are checked against the file: the
+    task, and the observation size. Fails clearly on a corrupt, unsafe or foreign file."""
+    from torchrl_oirl.envs import make_env
+    from torchrl_oirl.envs.option_carry import make_option_env
+    from torchrl_oirl.modules import make_option_actor_critic
+
+    path = Path(path)
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:
+        raise ValueError(f"Waypoint expert {path} is corrupt or not safely loadable "
+                         f"({type(err).__name__}: {err}).") from err
+    if not isinstance(blob, dict) or blob.get("kind") != "waypoint" or blob.get("format") != WAYPOINT_FORMAT:
+        raise ValueError(f"{path} is not a waypoint expert (format {WAYPOINT_FORMAT}, written by save_waypoint_expert).")
+    loco = blob.get("locomotion")
+    if not isinstance(loco, dict) or not {"env", "arch", "actor"} <= set(loco) or "planner" not in blob:
+        raise ValueError(f"Waypoint expert {path} is incomplete (needs 'planner' and 'locomotion' with env, arch, actor).")
+    if env_name is not None and blob["env"] != env_name:
+        raise ValueError(f"Waypoint expert {path} is for {blob['env']!r}, not for {env_name!r}.")
+    planner = WaypointPlanner(**blob["planner"])
+    if env is not None:
+        dim = env.observation_spec["observation"].shape[-1]
+        if dim != MAZE_OBS_DIM[planner.task]:
+            raise ValueError(f"Waypoint expert {path} drives {planner.task} (observations of "
+                             f"{MAZE_OBS_DIM[planner.task]}), this env's observations have {dim}.")
+    goal_env = make_option_env(make_env(loco["env"], num_envs=1), blob["num_options"])
+    actor, _ = make_option_actor_critic(goal_env, blob["num_options"], **loco["arch"])
+    goal_env.close()
+    try:
+        actor.load_state_dict(loco["actor"])
+    except RuntimeError as err:
+        raise ValueError(f"Waypoint expert {path}: the locomotion weights do not fit {loco['env']!r} ({err}).") from err
+    actor.eval()
+    expert = WaypointExpert(planner, actor, goal_observation_clip=loco.get("goal_observation_clip", GOAL_OBSERVATION_CLIP))
+    return expert, dict(blob.get("metadata") or {})
+
+
+# ---------------------------------------------------------------- success rates
+
+
+def _base_env(env: EnvBase) -> EnvBase:
+    while getattr(env, "base_env", None) not in (None, env):
+        env = env.base_env
+    return env
+
+
+def success_fn(env: EnvBase) -> Callable[[torch.Tensor], torch.Tensor]:
+    """``f(sim_state) -> bool [...]``: the env's own success at a state (``("next", "sim_state")`` of an
+    episode's last step): on Ant-Maze / Ant-Push the torso is in the goal (the env's ``at_goal``, what pays
+    its reward and ends its episodes), on Ant-Goal every goal of the episode was reached."""
+    base = _base_env(env)
+    if isinstance(base, AntGoalEnv):
+        return base.success
+    if isinstance(base, AntMazeEnv):
+        at = _state_offset(base.model, mujoco.mjtState.mjSTATE_QPOS)
+        nq = base.model.nq
+
+        def at_goal(sim_state: torch.Tensor) -> torch.Tensor:
+            qpos = sim_state[..., at:at + nq].detach().cpu().double().numpy().reshape(-1, nq)
+            return torch.from_numpy(base.at_goal(qpos)).reshape(sim_state.shape[:-1])
+
+        return at_goal
+    raise TypeError(f"No success definition for {type(base).__name__} (AntGoal, AntMaze and AntPush have one).")
+
+
+@torch.no_grad()
+def evaluate_success(env: EnvBase, policy, num_episodes: int, *, deterministic: bool = True,
+                     max_steps: int = 100_000) -> dict[str, Any]:
+    """Run ``num_episodes`` complete, independent episodes (per-env quotas, as
+    :func:`~torchrl_oirl.trainers.evaluate_policy`) and judge each by the env's own success
+    (:func:`success_fn`, at its last step).
+
+    Returns ``returns``, ``lengths`` (tensors ``[num_episodes]``), ``success`` (bool tensor) and
+    ``success_rate`` (float).
+    """
+    if not isinstance(base := _base_env(env), MujocoBatchEnv):
+        raise TypeError(f"evaluate_success needs one of the library's MuJoCo envs, got {type(base).__name__}.")
+    judge = success_fn(env)
+    n = env.batch_size.numel() if len(env.batch_size) else 1
+    quota = torch.tensor(episode_quotas(num_episodes, n))
+    finished = torch.zeros(n, dtype=torch.long)
+    per_env: list[list[tuple[float, int, bool]]] = [[] for _ in range(n)]
+    ep_ret = torch.zeros(n, dtype=torch.float64)
+    ep_len = torch.zeros(n, dtype=torch.long)
+    etype = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
+    with set_exploration_type(etype):
+        td = env.reset()
+        for _ in range(max_steps):
+            td = policy(td)
+            counting = finished < quota
+            td, td_next = env.step_and_maybe_reset(td)
+            nxt = td.get("next")
+            ep_ret += nxt.get("reward").reshape(n).double().cpu()
+            ep_len += 1
+            done = nxt.get("done").reshape(n).cpu()
+            if bool((done & counting).any()):
+                ok = judge(nxt.get("sim_state")).reshape(n).cpu()
+                for i in (done & counting).nonzero().flatten().tolist():
+                    per_env[i].append((float(ep_ret[i]), int(ep_len[i]), bool(ok[i])))
+                    finished[i] += 1
+            ep_ret[done] = 0
+            ep_len[done] = 0
+            if bool((finished >= quota).all()):
+                break
+            td = td_next
+        else:
+            raise RuntimeError(f"evaluate_success: {int(finished.sum())} of {num_episodes} episodes ended within "
+                               f"max_steps={max_steps} batched steps.")
+    episodes = [ep for runs in per_env for ep in runs]
+    success = torch.tensor([ep[2] for ep in episodes], dtype=torch.bool)
+    return {"returns": torch.tensor([ep[0] for ep in episodes], dtype=torch.float32),
+            "lengths": torch.tensor([ep[1] for ep in episodes], dtype=torch.long),
+            "success": success, "success_rate": float(success.double().mean())}
+

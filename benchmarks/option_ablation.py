@@ -47,7 +47,7 @@ import argparse
 import json
 import statistics
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 from _common import ROOT, command_line, git_head, set_threads
@@ -55,19 +55,23 @@ from run_plan import append_manifest, load_records, pending_runs, run_workers, w
 
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl
 from torchrl_oirl.runs.option_maps import plot_option_maps
-from torchrl_oirl.runs.option_settings import PAPER_OPTIONS, OptionSettings
+from torchrl_oirl.runs.option_settings import CLIPPED_OPTIONS, PAPER_OPTIONS, OptionSettings
 
+# each mechanism is one change from CLIPPED_OPTIONS (the library's defaults when the ablation started; the
+# records of "default" are of those settings), except paper and the slow-β ones
 MECHANISMS: dict[str, OptionSettings] = {
     "paper": PAPER_OPTIONS,
-    "default": OptionSettings(),
-    "switch_cost": OptionSettings(deliberation_cost_mode="switch"),
-    "option_entropy": OptionSettings(option_entropy_coeff=0.1),
-    "no_cost": OptionSettings(deliberation_cost=0.0),
-    "epsilon_greedy": OptionSettings(option_selection="epsilon_greedy"),
-    "termination_lr": OptionSettings(termination_lr=1e-5),
-    "diversity": OptionSettings(diversity_coeff=0.5),
-    "slow_beta_high_entropy": OptionSettings(termination_lr=1e-6, option_entropy_coeff=1.0),
-    "slow_beta_high_entropy_mi": OptionSettings(termination_lr=1e-6, option_entropy_coeff=1.0, diversity_coeff=0.5),
+    "default": CLIPPED_OPTIONS,
+    "switch_cost": replace(CLIPPED_OPTIONS, deliberation_cost_mode="switch"),
+    "option_entropy": replace(CLIPPED_OPTIONS, option_entropy_coeff=0.1),
+    "no_cost": replace(CLIPPED_OPTIONS, deliberation_cost=0.0),
+    "epsilon_greedy": replace(CLIPPED_OPTIONS, option_selection="epsilon_greedy"),
+    "termination_lr": replace(CLIPPED_OPTIONS, termination_lr=1e-5),
+    "diversity": replace(CLIPPED_OPTIONS, diversity_coeff=0.5),
+    # the library's defaults since this ablation
+    "slow_beta_high_entropy": replace(CLIPPED_OPTIONS, termination_lr=1e-6, option_entropy_coeff=1.0),
+    "slow_beta_high_entropy_mi": replace(CLIPPED_OPTIONS, termination_lr=1e-6, option_entropy_coeff=1.0,
+                                         diversity_coeff=0.5),
 }
 # (phase, env, K, frames), in the order they run: option usage on both mazes, then K = 4 and Ant, then the task
 TASKS = (("usage", "LavaCrossing-M", 2, 100_000), ("usage", "FlowerMaze-R", 2, 100_000),

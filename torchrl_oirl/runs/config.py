@@ -35,11 +35,12 @@ class OIRLTrainingConfig:
     option_loss: str = field(default="clipped", metadata={
         "help": "π_Ω update: clipped (PPO surrogate on the stored option log-prob) | pg (the paper's plain "
                 "policy gradient)"})
-    option_entropy_coeff: float = field(default=0.01, metadata={"help": "π_Ω entropy bonus"})
+    option_entropy_coeff: float = field(default=1.0, metadata={"help": "π_Ω entropy bonus (the paper's PPOC: 0.01; "
+                                                                       "1.0 keeps both options sampled)"})
     option_selection: str = field(default="softmax", metadata={"help": "softmax (learned π_Ω) | epsilon_greedy "
                                                                         "(over Q(s, ω))"})
     epsilon: float = field(default=0.1, metadata={"help": "ε of epsilon_greedy option selection"})
-    termination_lr: float = field(default=0.0, metadata={"help": "termination head's step size (0 = the policy's); "
+    termination_lr: float = field(default=1e-6, metadata={"help": "termination head's step size (0 = the policy's); "
                                                                   "when set, β reads stop-gradient trunk features"})
     diversity_coeff: float = field(default=0.0, metadata={
         "help": "λ of the mutual-information bonus λ·(log q(ω|s) − log p(ω)) between options and states (0 = off)"})

@@ -3,6 +3,13 @@
 Each field maps onto :class:`~torchrl_oirl.objectives.PPOCLoss`,
 :func:`~torchrl_oirl.modules.make_option_actor_critic` or the trainer; :data:`PAPER_OPTIONS` is the
 paper's literal PPOC (plain policy gradient for π_Ω, ξ = 0.1 on the termination advantage only).
+
+The defaults come from ``benchmarks/option_ablation.py`` (``results/option_ablation/``): β on
+stop-gradient features at step size 1e-6 (so it stays near its initial 0.5, as in PPOC's code, whose β
+step size is 5e-7) and π_Ω entropy 1.0. Every other mechanism tried let one option take all steps
+within ~10k steps on LavaCrossing-M; with these, oIRL K=2 solved LavaCrossing-M on 3 of 3 seeds and
+FlowerMaze-R on 1 of 1 at 500k steps (the former defaults, :data:`CLIPPED_OPTIONS`: 0 of 1 on
+LavaCrossing-M), with both options in use in 2 of those 4 runs.
 """
 from __future__ import annotations
 
@@ -12,7 +19,7 @@ from typing import Any
 from torchrl_oirl.modules.factory import OPTION_SELECTIONS
 from torchrl_oirl.objectives.ppoc import DELIBERATION_COST_MODES, OPTION_LOSSES
 
-__all__ = ["OptionSettings", "PAPER_OPTIONS", "option_settings_from"]
+__all__ = ["OptionSettings", "PAPER_OPTIONS", "CLIPPED_OPTIONS", "option_settings_from"]
 
 
 @dataclass(frozen=True)
@@ -37,12 +44,12 @@ class OptionSettings:
 
     option_loss: str = "clipped"
     normalize_option_advantage: bool = True
-    option_entropy_coeff: float = 0.01
+    option_entropy_coeff: float = 1.0
     deliberation_cost: float = 0.1
     deliberation_cost_mode: str = "termination"
     option_selection: str = "softmax"
     epsilon: float = 0.1
-    termination_lr: float | None = None
+    termination_lr: float | None = 1e-6
     diversity_coeff: float = 0.0
 
     def __post_init__(self) -> None:
@@ -71,8 +78,13 @@ class OptionSettings:
                 "detach_termination": self.termination_lr is not None}
 
 
-PAPER_OPTIONS = OptionSettings(option_loss="pg")
-"""The paper's PPOC as written: plain π_Ω policy gradient, ξ = 0.1 on the termination advantage."""
+PAPER_OPTIONS = OptionSettings(option_loss="pg", option_entropy_coeff=0.01, termination_lr=None)
+"""The paper's PPOC as written: plain π_Ω policy gradient, π_Ω entropy 0.01, one step size for every head,
+ξ = 0.1 on the termination advantage."""
+
+CLIPPED_OPTIONS = OptionSettings(option_entropy_coeff=0.01, termination_lr=None)
+"""The library's defaults before the option ablation (clipped π_Ω surrogate, π_Ω entropy 0.01, β at the
+policy's step size): options collapse to one within ~10k steps on LavaCrossing-M."""
 
 
 def option_settings_from(cfg) -> OptionSettings:

@@ -13,8 +13,8 @@ from torchrl.envs import RewardSum, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_oirl.envs import make_env, registered_envs
-from torchrl_oirl.envs import minigrid_env, minigrid_envs, minigrid_layouts, minigrid_planning, minigrid_state
-from torchrl_oirl.envs.minigrid_envs import make_minigrid_maze
+from torchrl_oirl.envs import minigrid_env, minigrid_registry, minigrid_layouts, minigrid_planning, minigrid_state
+from torchrl_oirl.envs.minigrid_registry import make_minigrid_maze
 from torchrl_oirl.envs.minigrid_layouts import FlowerMazeEnv, LavaCrossingEnv
 from torchrl_oirl.envs.minigrid_planning import shortest_path
 
@@ -352,6 +352,6 @@ def test_bad_names_and_params():
 
 
 def test_docstring_examples():
-    for module in (minigrid_layouts, minigrid_planning, minigrid_state, minigrid_env, minigrid_envs):
+    for module in (minigrid_layouts, minigrid_planning, minigrid_state, minigrid_env, minigrid_registry):
         result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
         assert result.failed == 0, module.__name__

@@ -10,7 +10,7 @@ from torchrl_oirl.envs.registry import make_env, register_env, registered_envs
 
 # Env families register their names on import (one line per family module).
 import torchrl_oirl.envs.mujoco_envs  # noqa: F401
-import torchrl_oirl.envs.minigrid_envs  # noqa: F401
+import torchrl_oirl.envs.minigrid_registry  # noqa: F401
 import torchrl_oirl.envs.gridworld  # noqa: F401
 import torchrl_oirl.envs.ant_goal  # noqa: F401
 from torchrl_oirl.envs.lookahead import EnvLookahead

@@ -15,7 +15,7 @@ keys and the save/restore contract: :mod:`.minigrid_env`.
 
 Example:
     >>> from torchrl_oirl.envs import make_env
-    >>> import torchrl_oirl.envs.minigrid_envs  # registers the names
+    >>> import torchrl_oirl.envs.minigrid_registry  # registers the names
     >>> env = make_env("FlowerMaze-R", num_envs=4, seed=0)
     >>> env.batch_size, env.max_steps
     (torch.Size([4]), 484)

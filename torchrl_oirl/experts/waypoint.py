@@ -61,14 +61,13 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_oirl.data.demos import atomic_file
 from torchrl_oirl.envs.ant_goal import GOAL_OBSERVATION_CLIP, AntGoalEnv, goal_observation_from_ant
 from torchrl_oirl.envs.ant_maze import PUSH_MAZE, U_MAZE, AntMazeEnv, AntPushEnv
 from torchrl_oirl.envs.locomotion import ANT_OBS_DIM
 from torchrl_oirl.envs.mujoco_base import MujocoBatchEnv, _state_offset
-from torchrl_oirl.trainers.evaluation import episode_quotas
+from torchrl_oirl.trainers.evaluation import evaluate_policy
 
 __all__ = ["WaypointPlanner", "WaypointExpert", "pure_pursuit", "grid_route", "task_of", "body_prefix",
            "maze_observation_parts", "save_waypoint_expert", "load_waypoint_expert", "is_waypoint_expert", "evaluate_success",
@@ -512,39 +511,9 @@ def evaluate_success(env: EnvBase, policy, num_episodes: int, *, deterministic: 
     if not isinstance(base := _base_env(env), MujocoBatchEnv):
         raise TypeError(f"evaluate_success needs one of the library's MuJoCo envs, got {type(base).__name__}.")
     judge = success_fn(env)
-    n = env.batch_size.numel() if len(env.batch_size) else 1
-    quota = torch.tensor(episode_quotas(num_episodes, n))
-    finished = torch.zeros(n, dtype=torch.long)
-    per_env: list[list[tuple[float, int, bool]]] = [[] for _ in range(n)]
-    ep_ret = torch.zeros(n, dtype=torch.float64)
-    ep_len = torch.zeros(n, dtype=torch.long)
-    etype = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
-    with set_exploration_type(etype):
-        td = env.reset()
-        for _ in range(max_steps):
-            td = policy(td)
-            counting = finished < quota
-            td, td_next = env.step_and_maybe_reset(td)
-            nxt = td.get("next")
-            ep_ret += nxt.get("reward").reshape(n).double().cpu()
-            ep_len += 1
-            done = nxt.get("done").reshape(n).cpu()
-            if bool((done & counting).any()):
-                ok = judge(nxt.get("sim_state")).reshape(n).cpu()
-                for i in (done & counting).nonzero().flatten().tolist():
-                    per_env[i].append((float(ep_ret[i]), int(ep_len[i]), bool(ok[i])))
-                    finished[i] += 1
-            ep_ret[done] = 0
-            ep_len[done] = 0
-            if bool((finished >= quota).all()):
-                break
-            td = td_next
-        else:
-            raise RuntimeError(f"evaluate_success: {int(finished.sum())} of {num_episodes} episodes ended within "
-                               f"max_steps={max_steps} batched steps.")
-    episodes = [ep for runs in per_env for ep in runs]
-    success = torch.tensor([ep[2] for ep in episodes], dtype=torch.bool)
-    return {"returns": torch.tensor([ep[0] for ep in episodes], dtype=torch.float32),
-            "lengths": torch.tensor([ep[1] for ep in episodes], dtype=torch.long),
+    res = evaluate_policy(env, policy, num_episodes, deterministic=deterministic, max_steps=max_steps,
+                          final_key="sim_state")
+    success = judge(res["finals"]).reshape(-1).bool()
+    return {"returns": res["returns"], "lengths": res["lengths"],
             "success": success, "success_rate": float(success.double().mean())}
 

@@ -66,6 +66,7 @@ def evaluate_policy(
     max_steps: int = 100_000,
     return_options: bool = False,
     trace_key=None,
+    final_key=None,
 ) -> dict:
     """Run ``num_episodes`` complete, independent episodes on the (batched) ``env``.
 
@@ -79,7 +80,8 @@ def evaluate_policy(
     every episode, a list of lists) and the statistics of :func:`option_usage_stats` under ``options``.
     With ``trace_key`` (e.g. MiniGrid's ``"sim_state"``) also ``key_traces``: that entry of the root
     tensordict at every step of every episode, one ``[T, ...]`` tensor per episode (aligned with the
-    option traces).
+    option traces). With ``final_key`` also ``finals``: ``td["next", final_key]`` at each episode's last
+    step (e.g. the simulator state an env's own success test reads), stacked ``[num_episodes, ...]``.
 
     Raises:
         RuntimeError: when ``max_steps`` batched steps end before every quota is filled (an env
@@ -124,7 +126,8 @@ def evaluate_policy(
             ep_len += 1
             done = nxt.get("done").reshape(n).cpu()
             for i in (done & counting).nonzero().flatten().tolist():
-                per_env[i].append((float(ep_ret[i]), int(ep_len[i]), traces[i], key_traces[i]))
+                final = nxt.get(final_key)[i].cpu() if final_key is not None else None
+                per_env[i].append((float(ep_ret[i]), int(ep_len[i]), traces[i], key_traces[i], final))
                 finished[i] += 1
             for i in done.nonzero().flatten().tolist():
                 traces[i] = []
@@ -146,6 +149,8 @@ def evaluate_policy(
     }
     if trace_key is not None:
         out["key_traces"] = [torch.stack(ep[3]) for ep in episodes]
+    if final_key is not None:
+        out["finals"] = torch.stack([ep[4] for ep in episodes])
     if return_options:
         option_traces = [ep[2] for ep in episodes]
         out["option_traces"] = option_traces

@@ -73,7 +73,16 @@ def _check_nonnegative(name: str, value: float) -> float:
     return value
 
 
-class AntEnv(MujocoBatchEnv):
+class _EndsWhenUnhealthy:
+    """Termination of the bodies that can fall: ``terminate_when_unhealthy`` and not :meth:`is_healthy`."""
+
+    def _compute_terminated(self, qpos, qvel):
+        if not self.terminate_when_unhealthy:
+            return np.zeros(self.num_envs, dtype=bool)
+        return ~self.is_healthy(qpos, qvel)
+
+
+class AntEnv(_EndsWhenUnhealthy, MujocoBatchEnv):
     """gymnasium's Ant (ant.xml, frame_skip 5, dt 0.05) with the paper's reward and any morphology.
 
     Reward (the paper's appendix, which is rllab's AntEnv)::
@@ -267,11 +276,6 @@ class AntEnv(MujocoBatchEnv):
         healthy = self.healthy_reward * self.is_healthy(qpos, qvel)
         return forward - ctrl_cost - contact_cost + healthy
 
-    def _compute_terminated(self, qpos, qvel):
-        if not self.terminate_when_unhealthy:
-            return np.zeros(self.num_envs, dtype=bool)
-        return ~self.is_healthy(qpos, qvel)
-
     def _sample_initial_qpos_qvel(self, rng):
         s = self.reset_noise_scale
         qpos = self.model.qpos0.copy()
@@ -347,7 +351,7 @@ class HalfCheetahEnv(_PlanarRunner):
         return qpos, qvel
 
 
-class Walker2dEnv(_PlanarRunner):
+class Walker2dEnv(_EndsWhenUnhealthy, _PlanarRunner):
     """gymnasium's Walker2d (walker2d_v5.xml, frame_skip 4, dt 0.008).
 
     Reward ``r = v_x − 0.005·‖a‖² + healthy_reward·healthy`` (``healthy_reward``
@@ -385,11 +389,6 @@ class Walker2dEnv(_PlanarRunner):
     def _compute_reward(self, prev_qpos, qpos, qvel, action):
         healthy = self.healthy_reward * self.is_healthy(qpos, qvel)
         return self._forward_reward(prev_qpos, qpos, action) + healthy
-
-    def _compute_terminated(self, qpos, qvel):
-        if not self.terminate_when_unhealthy:
-            return np.zeros(self.num_envs, dtype=bool)
-        return ~self.is_healthy(qpos, qvel)
 
     def _sample_initial_qpos_qvel(self, rng):
         s = self.reset_noise_scale

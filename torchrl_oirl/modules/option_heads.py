@@ -50,7 +50,22 @@ class OptionHeadNetwork(nn.Module):
         return self.from_features(self.encoder(*inputs))
 
 
-class OptionSelector(TensorDictModule):
+class _TrunkHead(TensorDictModule):
+    """A per-option head on an encoder that a :class:`SharedOptionTrunk` may have built (π_Ω or β)."""
+
+    def __init__(self, network: nn.Module, num_options: int, in_keys: NestedKey | Sequence[NestedKey],
+                 out_key: NestedKey):
+        super().__init__(network, in_keys=as_key_list(in_keys), out_keys=[out_key])
+        self.num_options = num_options
+        self._trunk: list[SharedOptionTrunk] = []  # set by the SharedOptionTrunk that built this head
+
+    @property
+    def shared_trunk(self) -> SharedOptionTrunk | None:
+        """The :class:`SharedOptionTrunk` this head belongs to, or ``None`` for a stand-alone head."""
+        return self._trunk[0] if self._trunk else None
+
+
+class OptionSelector(_TrunkHead):
     """Softmax policy over options π_Ω(ω|s): writes ``"option_logits"`` ``[..., K]``.
 
     Example:
@@ -68,15 +83,7 @@ class OptionSelector(TensorDictModule):
         in_keys: NestedKey | Sequence[NestedKey] = "observation",
         out_key: NestedKey = "option_logits",
     ):
-        network = OptionHeadNetwork(encoder, num_options)
-        super().__init__(network, in_keys=as_key_list(in_keys), out_keys=[out_key])
-        self.num_options = num_options
-        self._trunk: list[SharedOptionTrunk] = []  # set by the SharedOptionTrunk that built this head
-
-    @property
-    def shared_trunk(self) -> SharedOptionTrunk | None:
-        """The :class:`SharedOptionTrunk` this head belongs to, or ``None`` for a stand-alone head."""
-        return self._trunk[0] if self._trunk else None
+        super().__init__(OptionHeadNetwork(encoder, num_options), num_options, in_keys, out_key)
 
     def logits(self, *inputs: torch.Tensor) -> torch.Tensor:
         return self.module(*inputs)
@@ -120,7 +127,7 @@ class EpsilonGreedyOptionSelector(TensorDictModuleBase):
         return tensordict
 
 
-class TerminationHead(TensorDictModule):
+class TerminationHead(_TrunkHead):
     """Termination probabilities β_ω(s) ∈ (0, 1) of every option: writes ``"termination_probs"`` ``[..., K]``.
 
     Example:
@@ -136,15 +143,7 @@ class TerminationHead(TensorDictModule):
         in_keys: NestedKey | Sequence[NestedKey] = "observation",
         out_key: NestedKey = "termination_probs",
     ):
-        network = _SigmoidHead(OptionHeadNetwork(encoder, num_options))
-        super().__init__(network, in_keys=as_key_list(in_keys), out_keys=[out_key])
-        self.num_options = num_options
-        self._trunk: list[SharedOptionTrunk] = []  # set by the SharedOptionTrunk that built this head
-
-    @property
-    def shared_trunk(self) -> SharedOptionTrunk | None:
-        """The :class:`SharedOptionTrunk` this head belongs to, or ``None`` for a stand-alone head."""
-        return self._trunk[0] if self._trunk else None
+        super().__init__(_SigmoidHead(OptionHeadNetwork(encoder, num_options)), num_options, in_keys, out_key)
 
     def probs(self, *inputs: torch.Tensor) -> torch.Tensor:
         return self.module(*inputs)

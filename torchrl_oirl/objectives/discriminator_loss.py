@@ -10,20 +10,19 @@ from tensordict.utils import NestedKey
 from torch import distributions as D
 from torch.nn.functional import softplus
 from torchrl.envs import EnvBase
-from torchrl.objectives import LossModule
 
 from torchrl_oirl.envs.lookahead import EnvLookahead
 from torchrl_oirl.modules.discriminator import OptionAIRLDiscriminator
 from torchrl_oirl.modules.intra_option import gather_option
 from torchrl_oirl.modules.option_actor import OptionActor
-from torchrl_oirl.objectives.keys import check_key_names
+from torchrl_oirl.objectives.common import OIRLLossModule
 
 __all__ = ["RecursiveDiscriminatorLoss", "LOOKAHEAD_WEIGHTINGS"]
 
 LOOKAHEAD_WEIGHTINGS = ("balanced", "paper")
 
 
-class RecursiveDiscriminatorLoss(LossModule):
+class RecursiveDiscriminatorLoss(OIRLLossModule):
     """Per-option AIRL discriminator loss with the oIRL recursive lookahead.
 
     Per-step loss of option ω on a transition: ``l = −log D_ω`` for expert data and
@@ -156,7 +155,7 @@ class RecursiveDiscriminatorLoss(LossModule):
         self.discriminator = discriminator
         # read-only: referenced, not a submodule, so its parameters are not this loss's (an optimiser
         # over loss.parameters() trains the discriminator only); _apply still moves it with .to()
-        self._actor = [actor]
+        self._reference("actor", actor)
         self.depth = depth
         self.gamma = discriminator.gamma if gamma is None else float(gamma)
         self.lookahead_samples = lookahead_samples
@@ -169,19 +168,9 @@ class RecursiveDiscriminatorLoss(LossModule):
         ak = actor.keys
         self.set_keys(action=ak.action, option=ak.option, action_log_prob=ak.action_log_prob)
 
-    def set_keys(self, **kwargs) -> None:
-        check_key_names(self, kwargs)
-        super().set_keys(**kwargs)
-
     @property
     def actor(self) -> OptionActor:
-        return self._actor[0]
-
-    def _apply(self, fn):
-        # .to()/.double()/.cuda() also move the referenced actor (which nn.Module cannot see)
-        super()._apply(fn)
-        self.actor._apply(fn)
-        return self
+        return self._referenced_module("actor")
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         pass

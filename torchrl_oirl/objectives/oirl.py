@@ -7,12 +7,11 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
-from torchrl.objectives import LossModule
 
 from torchrl_oirl.modules.discriminator import OptionAIRLDiscriminator
 from torchrl_oirl.modules.intra_option import gather_option
 from torchrl_oirl.objectives.ppoc import PPOCLoss
-from torchrl_oirl.objectives.keys import check_key_names
+from torchrl_oirl.objectives.common import OIRLLossModule
 
 __all__ = ["OIRLLoss"]
 
@@ -34,7 +33,7 @@ def _check_gamma_agreement(discriminator: OptionAIRLDiscriminator, ppoc_loss: PP
         )
 
 
-class OIRLLoss(LossModule):
+class OIRLLoss(OIRLLossModule):
     """PPOC on the learned reward r_ω = log D_ω − log(1 − D_ω) = f_ω(s, a, s') − log π_ω(a|s).
 
     :meth:`relabel` writes the learned reward of the executed option into
@@ -113,25 +112,15 @@ class OIRLLoss(LossModule):
         self.ppoc_loss = ppoc_loss
         # read-only here (trained by RecursiveDiscriminatorLoss): referenced, not a submodule, so its
         # parameters are not this loss's; _apply still moves it with .to()/.double()
-        self._discriminator = [discriminator]
+        self._reference("discriminator", discriminator)
         self.reward_type = reward_type
         # one key namespace: the keys this loss shares with its PPOC loss start as the PPOC loss's
         ppoc_keys = ppoc_loss.tensor_keys
         self.set_keys(**{name: getattr(ppoc_keys, name) for name in _SHARED_KEYS})
 
-    def set_keys(self, **kwargs) -> None:
-        check_key_names(self, kwargs)
-        super().set_keys(**kwargs)
-
     @property
     def discriminator(self) -> OptionAIRLDiscriminator:
-        return self._discriminator[0]
-
-    def _apply(self, fn):
-        # .to()/.double()/.cuda() also move the referenced discriminator (which nn.Module cannot see)
-        super()._apply(fn)
-        self.discriminator._apply(fn)
-        return self
+        return self._referenced_module("discriminator")
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         # set_keys(reward=("next", "learned")) must reach the PPOC loss and its advantage estimator,

@@ -7,13 +7,12 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
-from torchrl.objectives import LossModule
 
 from torchrl_oirl.modules.intra_option import gather_option
 from torchrl_oirl.modules.option_actor import OptionActor
 from torchrl_oirl.modules.option_heads import EpsilonGreedyOptionSelector, OptionCritic
 from torchrl_oirl.objectives.value import OptionAwareGAE
-from torchrl_oirl.objectives.keys import check_key_names
+from torchrl_oirl.objectives.common import OIRLLossModule
 
 __all__ = ["PPOCLoss", "OPTION_LOSSES", "DELIBERATION_COST_MODES"]
 
@@ -28,7 +27,7 @@ def _take(x: torch.Tensor, option: torch.Tensor, index: torch.Tensor | None) -> 
     return x.gather(-1, index).squeeze(-1)
 
 
-class PPOCLoss(LossModule):
+class PPOCLoss(OIRLLossModule):
     """Clipped PPO over options with termination and policy-over-options gradients.
 
     Terms (each a ``loss_*`` entry; their sum is what to minimise):
@@ -196,10 +195,6 @@ class PPOCLoss(LossModule):
         self.set_keys(action=ak.action, option=ak.option, prev_option=ak.prev_option, is_init=ak.is_init,
                       option_terminated=ak.option_terminated, action_log_prob=ak.action_log_prob,
                       option_log_prob=ak.option_log_prob)
-
-    def set_keys(self, **kwargs) -> None:
-        check_key_names(self, kwargs)
-        super().set_keys(**kwargs)
 
     # ------------------------------------------------------------------ keys
     def _make_gae(self) -> None:

@@ -6,21 +6,23 @@ policy for ``--eval-episodes`` deterministic episodes on the source env and reco
 success rate (MiniGrid: an episode that reaches the goal has return > 0) and the option usage
 (share of steps per option, usage entropy, switches per episode, mean duration, mean β).
 
-Mechanisms (:class:`~torchrl_oirl.runs.option_settings.OptionSettings`), each one change from the
-default except ``paper``:
+Mechanisms (:class:`~torchrl_oirl.runs.option_settings.OptionSettings`), each one change from
+``CLIPPED_OPTIONS`` (the library's defaults when the ablation started) except ``paper``:
 
 * ``paper``: the paper's PPOC as written (plain π_Ω policy gradient, ξ = 0.1 on the termination advantage);
-* ``default``: the library's default (clipped π_Ω surrogate, standardised option advantage);
+* ``default``: ``CLIPPED_OPTIONS`` (clipped π_Ω surrogate, standardised option advantage, π_Ω entropy 0.01,
+  β at the policy's step size);
 * ``switch_cost``: ξ also charged in the reward at every switch (PPOC's code);
 * ``option_entropy``: π_Ω entropy 0.1 (PPOC's code);
 * ``no_cost``: ξ = 0;
 * ``epsilon_greedy``: option-critic's ε-greedy (0.1) over Q(s, ω) instead of a learned π_Ω;
 * ``termination_lr``: the termination head's own step size 1e-5 (PPOC's code: 5e-7), β on stop-gradient
-  trunk features (its records at commit 00d6549, made while β's gradient still reached its trunk at the policy's step size, are kept under ``results/option_ablation/superseded``);
+  trunk features (its records at commit 00d6549, made while β's gradient still reached its trunk at the
+  policy's step size, are kept under ``results/option_ablation/superseded``);
 * ``diversity``: the mutual-information bonus 0.5·(log q(ω|s) − log p(ω)) (:class:`OptionDiversityHook`);
 * ``slow_beta_high_entropy``: β frozen in practice (step size 1e-6 on stop-gradient features, so β ≈ its
   initial 0.5) and π_Ω held near uniform (entropy 1.0): options alive by construction — the question is
-  whether the task survives it;
+  whether the task survives it (the library's defaults since this ablation, ``OptionSettings()``);
 * ``slow_beta_high_entropy_mi``: the same with the diversity bonus, which gives π_Ω a reason to prefer an
   option per state.
 

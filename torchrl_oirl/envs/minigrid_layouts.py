@@ -205,6 +205,8 @@ class LavaCrossingEnv(AsciiLayoutEnv):
         self.variant = variant
         self.lava_row = size // 2
         self.opening_pos = (size // 2 if variant == "M" else size - 2, self.lava_row)
+        # the boundary between the two sub-tasks (reach the opening, then the goal), for option analyses
+        self.subtask_pos = self.opening_pos
         super().__init__(size=size, max_steps=max_steps, **kwargs)
 
     def layout_rows(self) -> list[str]:
@@ -310,6 +312,9 @@ class FlowerMazeEnv(AsciiLayoutEnv):
         self.variant = variant
         self.blockade = blockade
         self.blockade_pos = self.blockade_cell(variant, size)
+        # the boundary between the two sub-tasks: the open petal's tip, where the route turns into the goal
+        # pocket (the cell the other variant blocks), for option analyses
+        self.subtask_pos = self.blockade_cell("T" if variant == "R" else "R", size)
         super().__init__(size=size, max_steps=max_steps, **kwargs)
 
     @staticmethod

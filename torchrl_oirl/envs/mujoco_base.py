@@ -586,13 +586,9 @@ class MujocoBatchEnv(EnvBase):
             return
         # Derived quantities at the new state: the Batch cannot run mj_rnePostConstraint
         # (cfrc_ext), so recompute them in the rows' own MjData, as the loop does.
-        state, rne, read_derived = self._state, self.needs_contact_forces, self._read_derived
         for i, (model, data) in enumerate(zip(self._models, self._datas)):
-            mujoco.mj_setState(model, data, state[i], STATE_SIGNATURE)
-            mujoco.mj_forward(model, data)
-            if rne:
-                mujoco.mj_rnePostConstraint(model, data)
-            read_derived(i, data)
+            mujoco.mj_setState(model, data, self._state[i], STATE_SIGNATURE)
+            self._sync(i)
         self._datas_stale = False
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:

@@ -137,20 +137,15 @@ def train_oirl(**kwargs) -> dict[str, Any]:
 
 
 def subtask_landmark(env_name: str) -> tuple[tuple[int, int], tuple[int, int]] | None:
-    """``(cell, grid size)`` of the boundary between a maze's two sub-tasks, ``None`` off the mazes:
-    LavaCrossing's opening (reach it, then the goal); FlowerMaze's open petal tip where the route turns into
-    the goal pocket ((c + 1, 1) on R, (size − 2, c − 1) on T)."""
-    from torchrl_oirl.envs.minigrid_layouts import FlowerMazeEnv, LavaCrossingEnv
+    """``(cell, grid size)`` of the boundary between a maze's two sub-tasks (the layout's ``subtask_pos``:
+    LavaCrossing's opening, FlowerMaze's open petal tip), ``None`` off the mazes."""
+    from torchrl_oirl.envs.minigrid_registry import MINIGRID_LAYOUTS
 
     layout, _, variant = env_name.partition("-")
-    if layout == "LavaCrossing":
-        maze = LavaCrossingEnv(variant)
-        return maze.opening_pos, (maze.width, maze.height)
-    if layout == "FlowerMaze":
-        maze = FlowerMazeEnv(variant)
-        c = maze.size // 2
-        return ((c + 1, 1) if variant == "R" else (maze.size - 2, c - 1)), (maze.width, maze.height)
-    return None
+    if layout not in MINIGRID_LAYOUTS:
+        return None
+    maze = MINIGRID_LAYOUTS[layout](variant)
+    return maze.subtask_pos, (maze.width, maze.height)
 
 
 def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: bool = True) -> dict[str, float]:

@@ -107,7 +107,8 @@ def evaluate_policy(
             td = policy(td)
             counting = finished < quota
             if trace_key is not None:
-                value = td.get(trace_key).reshape(n, *td.get(trace_key).shape[len(env.batch_size):]).cpu()
+                value = td.get(trace_key)
+                value = value.reshape(n, *value.shape[len(env.batch_size):]).cpu()
                 for i in counting.nonzero().flatten().tolist():
                     key_traces[i].append(value[i])
             if return_options and option_key in td.keys(True):

@@ -9,11 +9,17 @@ Tables (``../shared/paper/oirl.tex``):
   500 iterations of 2,048 steps, 100 evaluation episodes; ground truth = PPO 2M steps on each target
   (2 seeds). It needs a strong Ant expert (issue 14.1): the bundled one is weak, so these runs come
   after the maze table in the plan.
+* ``hierarchical`` (``complexResults``): Ant-Maze and Ant-Push with the normal Ant → the same tasks with
+  BigAnt / Amputated Ant, success rate; the same rows, 3 seeds, 500 iterations, 100 evaluation episodes.
+  Demonstrations: the bundled waypoint experts (``AntMaze`` / ``AntPush``, :mod:`torchrl_oirl.experts.waypoint`);
+  ground truth: the same construction with a goal-reaching locomotion policy trained on the target body
+  (``recipes/train_goal_ant.py``, 5M steps, one run per body covering both tasks).
 
 Every run trains with the recipes' own code (:func:`torchrl_oirl.runs.oirl.train_oirl`,
 :func:`torchrl_oirl.runs.transfer.train_ground_truth`) and evaluates the final deterministic
 policy on the source and the target(s) (:func:`torchrl_oirl.runs.oirl.evaluate_on`, N independent
-episodes), recording return, success (MiniGrid: return > 0), option usage and the learning curve
+episodes), recording return, success (MiniGrid: return > 0; Ant-Maze / Ant-Push: the env's goal test), option
+usage and the learning curve
 (evaluation on the source every 10 iterations, which is where the budget's plateau is read).
 Each finished run is one JSON record under ``results/paper_tables/records/`` (committed); a line
 per run goes to ``results/MANIFEST``. ``--report`` writes ``results/RESULTS.md`` (each table in the
@@ -29,12 +35,15 @@ import argparse
 import csv
 import json
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 from _common import ROOT, command_line, git_head, set_threads
 from run_plan import append_manifest, load_records, pending_runs, run_workers, write_json_atomic
 
+from torchrl_oirl.experts.waypoint import task_of
 from torchrl_oirl.runs.curves import learning_curve
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl
 from torchrl_oirl.runs.transfer import train_ground_truth
@@ -50,6 +59,15 @@ TABLES = {
              "frames": 1_024_000, "gt_frames": 2_000_000, "eval_episodes": 100, "metric": "return",
              # gaitResults: AIRL / oIRL-2 / oIRL-4 / ground truth, return on the target body
              "paper": {"BigAnt": (-11.6, 4.7, -1.7, 142.9), "AmputatedAnt": (134.3, 122.6, 167.1, 335.4)}},
+    # the demonstrations come from the bundled waypoint experts (AntMaze.pt / AntPush.pt, issue 17);
+    # ground truth = the same construction with a locomotion policy trained on the target body
+    # (recipes/train_goal_ant.py): one run per body gives that body's cells of both tasks
+    "hierarchical": {"tasks": {"AntMaze": ["BigAntMaze", "AmputatedAntMaze"], "AntPush": ["BigAntPush", "AmputatedAntPush"]},
+                     "seeds": (0, 1, 2), "gt_seeds": (0,), "gt_bodies": ("BigAnt", "AmputatedAnt"),
+                     "frames": 1_024_000, "gt_frames": 5_000_000, "eval_episodes": 100, "metric": "success",
+                     # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
+                     "paper": {"BigAntMaze": (0.28, 0.62, 0.55, 0.96), "AmputatedAntMaze": (0.14, 0.29, 0.31, 0.98),
+                               "BigAntPush": (0.02, 0.46, 0.55, 0.90), "AmputatedAntPush": (0.17, 0.34, 0.41, 0.86)}},
 }
 ROW_NAMES = ("AIRL", "oIRL-2", "oIRL-4", "ground truth")
 
@@ -64,15 +82,20 @@ def plan() -> list[dict]:
                     for method in METHODS:
                         runs.append({"table": table, "method": method, "source": source, "targets": targets,
                                      "seed": spec["seeds"][i], "frames": spec["frames"]})
-                if i < len(spec["gt_seeds"]):
+                if i < len(spec["gt_seeds"]) and "gt_bodies" not in spec:
                     for target in targets:
                         runs.append({"table": table, "method": "ground truth", "source": source, "targets": [target],
                                      "seed": spec["gt_seeds"][i], "frames": spec["gt_frames"]})
+            if i < len(spec["gt_seeds"]):
+                for body in spec.get("gt_bodies", ()):  # one locomotion policy per body, every task's cell
+                    runs.append({"table": table, "method": "ground truth", "body": body, "source": body,
+                                 "targets": [t for ts in spec["tasks"].values() for t in ts if t.startswith(body)],
+                                 "seed": spec["gt_seeds"][i], "frames": spec["gt_frames"]})
     return runs
 
 
 def run_key(run: dict) -> str:
-    where = run["targets"][0] if run["method"] == "ground truth" else run["source"]
+    where = run.get("body") or (run["targets"][0] if run["method"] == "ground truth" else run["source"])
     return f"{run['table']}-{run['method'].replace(' ', '_')}-{where}-s{run['seed']}-f{run['frames']}"
 
 
@@ -84,12 +107,29 @@ def _cell(res: dict) -> dict:
     return out
 
 
+def composed_ground_truth(run: dict, where: Path, episodes: int) -> dict:
+    """The hierarchical ground truth: ``recipes/train_goal_ant.py`` trains the goal-reaching locomotion policy
+    on ``run["body"]`` (resuming from ``where``) and evaluates the waypoint expert built on it on each target."""
+    tasks = sorted({task_of(t) for t in run["targets"]})
+    cmd = [sys.executable, str(ROOT / "recipes" / "train_goal_ant.py"), "--body", run["body"],
+           "--total-frames", str(run["frames"]), "--seed", str(run["seed"]), "--run-dir", str(where),
+           "--progress", "false", "--evaluate-composed", *tasks, "--composed-episodes", str(episodes),
+           "--export-composed", str(where / "composed")]
+    subprocess.run(cmd, check=True, cwd=ROOT)
+    composed = json.loads((where / "results.json").read_text())["composed"]
+    return {env: {"success": row["success_rate"], "return_mean": row["return_mean"], "episodes": row["episodes"]}
+            for env, row in composed.items()}
+
+
 def train_one(run: dict, records: Path, run_dir: Path) -> dict:
     t0 = time.time()
     spec = TABLES[run["table"]]
     episodes = spec["eval_episodes"]
     where = run_dir / run_key(run)
-    if run["method"] == "ground truth":
+    if run["method"] == "ground truth" and "body" in run:
+        evals = composed_ground_truth(run, where, episodes)
+        curve = []
+    elif run["method"] == "ground truth":
         target = run["targets"][0]
         res = train_ground_truth(target, total_frames=run["frames"], seed=run["seed"], run_dir=where,
                                  eval_episodes=episodes, progress=False)

@@ -35,11 +35,11 @@ from torchrl_oirl.runs.common import build_policy, family_defaults, make_collect
 from torchrl_oirl.runs.config import OIRLTrainingConfig
 from torchrl_oirl.runs.entry import run_recipe
 from torchrl_oirl.runs.experts import resolve_experts
-from torchrl_oirl.runs.methods import method_depth, method_name, method_run_dir
-from torchrl_oirl.runs.oirl import expert_demonstrations, make_discriminator, make_option_posterior
+from torchrl_oirl.runs.methods import method_depth, method_run_dir
+from torchrl_oirl.runs.oirl import make_discriminator, make_option_posterior
 from torchrl_oirl.runs.sweep import sweep_run_dir
-from torchrl_oirl.runs.task import TransferTask
-from torchrl_oirl.runs.transfer import add_expert_row, add_ground_truth_row, add_reward_transfer, evaluate_transfer
+from torchrl_oirl.runs.transfer import (add_expert_row, add_ground_truth_row, add_reward_transfer, evaluate_transfer,
+                                       start_transfer_task, transfer_methods)
 from torchrl_oirl.runs.transfer_report import write_transfer_report
 from torchrl_oirl.trainers import DiscriminatorHook, OnPolicyTrainer, OptionDiversityHook, seed_everything
 
@@ -113,19 +113,12 @@ def run(cfg: OIRLTransferConfig) -> dict:
     save_config(cfg, root / "config.json")
 
     # 1. expert demonstrations: flat (observation, action, next observation, terminated) transitions
-    print(f"[{cfg.source_env}] expert demonstrations: {cfg.num_demos} trajectories of {expert!r}")
-    demos, demo_meta, expert_actor, expert_meta = expert_demonstrations(cfg.source_env, expert, cfg.num_demos,
-                                                                        cfg.seed)
-    print(f"      {demo_meta['num_transitions']} transitions, expert return {demo_meta['expert_return_mean']:.3g}")
-    task = TransferTask.from_demonstrations(cfg.source_env, cfg.targets, expert_meta, demo_meta)
+    task, demos, expert_actor = start_transfer_task(cfg, source_env=cfg.source_env, targets=cfg.targets,
+                                                    expert=expert)
 
     # 2. each method (K = 1: AIRL): build it, train it on the source body; 3. direct transfer to every body
     learned = {}
-    for k in cfg.options:
-        depth = method_depth(cfg, k)
-        name = method_name(k, depth)
-        print(f"[{cfg.source_env}] training {name}, {cfg.total_frames} steps; "
-              f"then direct policy transfer to {', '.join(cfg.targets)}")
+    for k, depth, name in transfer_methods(cfg, task):
         actor, disc, trainer = build(cfg, k, demos, method_run_dir(root, k, depth))
         history = trainer.train()
         evals = evaluate_transfer(cfg, actor, trainer, source_env=cfg.source_env, envs=task.envs, seed=cfg.seed)

@@ -18,6 +18,7 @@ from torchrl_oirl.cli import parse_config, save_config
 from torchrl_oirl.experts import save_expert
 from torchrl_oirl.objectives import PPOCLoss
 from torchrl_oirl.runs import build_policy, family_defaults, git_commit, make_training_env, trainer_config
+from torchrl_oirl.runs.curves import learning_curve
 from torchrl_oirl.trainers import OnPolicyTrainer, evaluate_policy, seed_everything
 from torchrl_oirl.trainers.on_policy import EVAL_SEED_OFFSET
 
@@ -74,6 +75,8 @@ def main(argv=None) -> dict:
         "final_return_mean": float(final["returns"].mean()), "final_return_std": float(final["returns"].std(unbiased=False)),
         "episodes": cfg.eval_episodes, "command": "python " + " ".join(shlex.quote(a) for a in sys.argv),
         "commit": git_commit(),
+        # the periodic deterministic evaluations: (frames, mean return), bundled with the expert
+        "curve": learning_curve(history, "eval/return_mean"),
     }
     (trainer.run_dir / "results.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))

@@ -26,3 +26,20 @@ def test_subtask_landmarks():
     assert subtask_landmark("FlowerMaze-R") == ((6, 1), (11, 11))
     assert subtask_landmark("FlowerMaze-T") == ((9, 4), (11, 11))
     assert subtask_landmark("Ant") is None
+
+
+def test_ant_maze_success_and_option_paths(tmp_path):
+    from torchrl_oirl.runs.option_maps import plot_option_paths
+
+    torch.manual_seed(0)
+    actor, _ = make_option_actor_critic(make_training_env("AntMaze", 2, num_envs=2, seed=0), 2)
+    res = evaluate_on("AntMaze", actor, 2, seed=0, deterministic=False)
+    assert res["success"] == 0.0  # a random Ant does not walk 18 m of U-maze
+    assert "option_map" not in res and len(res["option_paths"]) == 2
+    for path, trace in zip(res["option_paths"], res["option_traces"]):
+        assert len(path["xy"]) == len(path["option"]) == -(-len(trace) // 5)
+        assert abs(path["xy"][0][0]) < 0.5 and abs(path["xy"][0][1]) < 0.5  # the start cell is at the origin
+    plot_option_paths(tmp_path / "paths.png", {"random": res["option_paths"]}, "t")
+    assert (tmp_path / "paths.png").stat().st_size > 0
+    single, _ = make_option_actor_critic(make_training_env("AntMaze", 1, num_envs=2, seed=0), 1)
+    assert "option_paths" not in evaluate_on("AntMaze", single, 2, seed=0)

@@ -64,7 +64,7 @@ from torchrl.envs import EnvBase
 
 from torchrl_oirl.data.demos import atomic_file
 from torchrl_oirl.envs.ant_goal import GOAL_OBSERVATION_CLIP, AntGoalEnv, goal_observation_from_ant
-from torchrl_oirl.envs.ant_maze import PUSH_MAZE, U_MAZE, AntMazeEnv, AntPushEnv
+from torchrl_oirl.envs.ant_maze import AntMazeEnv, AntPushEnv
 from torchrl_oirl.envs.locomotion import ANT_OBS_DIM
 from torchrl_oirl.envs.mujoco_base import MujocoBatchEnv, _state_offset
 from torchrl_oirl.trainers.evaluation import evaluate_policy

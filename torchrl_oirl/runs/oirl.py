@@ -148,22 +148,44 @@ def subtask_landmark(env_name: str) -> tuple[tuple[int, int], tuple[int, int]] |
     return maze.subtask_pos, (maze.width, maze.height)
 
 
+def _goal_test(env):
+    """The env's own success test at a final ``sim_state`` (Ant-Maze / Ant-Push: the torso in the goal; AntGoal:
+    every goal reached), else ``None``."""
+    from torchrl_oirl.experts.waypoint import success_fn
+
+    try:
+        return success_fn(env)
+    except TypeError:  # no success definition (every env but AntGoal / AntMaze / AntPush)
+        return None
+
+
 def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: bool = True) -> dict[str, float]:
     """Direct policy transfer: run ``actor`` on ``env_name`` with its ground-truth reward.
 
+    ``success``: on the MiniGrid mazes the goal was reached (return > 0), on Ant-Maze / Ant-Push the
+    episode ended with the torso in the goal (the env's own test, :func:`~torchrl_oirl.experts.waypoint.success_fn`;
+    AntGoal: every goal of the episode reached).
+
     On the MiniGrid mazes with K > 1 also ``option_map``: steps per option on each cell
     (:func:`~torchrl_oirl.trainers.option_stats.option_cell_counts`) and whether switches fall within 2 cells
-    of the sub-task boundary (:func:`subtask_landmark`, :func:`~torchrl_oirl.trainers.option_stats.switch_proximity`)."""
+    of the sub-task boundary (:func:`subtask_landmark`, :func:`~torchrl_oirl.trainers.option_stats.switch_proximity`);
+    on Ant-Maze / Ant-Push with K > 1 ``option_paths``: the torso's path and the option along it, for the
+    first episodes (:func:`~torchrl_oirl.runs.option_maps.plot_option_paths`)."""
     env = make_training_env(env_name, actor.num_options, num_envs=min(episodes, 10), seed=seed)
     landmark = subtask_landmark(env_name) if actor.num_options > 1 else None
+    judge = _goal_test(env)
+    ant_paths = actor.num_options > 1 and _is_ant_maze(env_name)
+    trace_key = "sim_state" if landmark is not None else "observation" if ant_paths else None
     res = evaluate_policy(env, actor, episodes, deterministic=deterministic, return_options=True,
-                          trace_key="sim_state" if landmark is not None else None)
+                          trace_key=trace_key, final_key="sim_state" if judge is not None else None)
     env.close()
     out = {"mean": float(res["returns"].mean()), "std": float(res["returns"].std(unbiased=False)),
            "episodes": episodes, "returns": res["returns"].tolist(),
            "option_traces": res["option_traces"][:OPTION_TRACES_KEPT]}
     if env_family(env_name) == "minigrid":  # reaching the goal pays 1 − 0.9·t/T > 0; lava and time-outs pay 0
         out["success"] = float((res["returns"] > 0).double().mean())
+    if judge is not None:  # Ant-Maze / Ant-Push / AntGoal: the env's own goal test at each episode's last state
+        out["success"] = float(judge(res["finals"]).reshape(-1).double().mean())
     if actor.num_options > 1:  # share per option, switches per episode, durations, mean β
         out["options"] = res["options"]
     if landmark is not None:
@@ -176,7 +198,21 @@ def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: b
             "switch_proximity": switch_proximity(res["option_traces"], positions, cell, radius=2),
             "cell_counts": option_cell_counts(res["option_traces"], positions, actor.num_options, width, height).tolist(),
         }
+    if ant_paths:  # the torso's (x, y) (the maze observation's first two entries) with the option, every 5th step
+        out["option_paths"] = [
+            {"xy": obs[::5, :2].tolist(), "option": trace[::5]}
+            for obs, trace in zip(res["key_traces"][:OPTION_TRACES_KEPT], res["option_traces"])]
     return out
+
+
+def _is_ant_maze(env_name: str) -> bool:
+    from torchrl_oirl.experts.waypoint import task_of
+
+    try:
+        task_of(env_name)
+    except ValueError:
+        return False
+    return True
 
 
 def train_on_learned_reward(*, target_env: str, discriminator, option_selector, total_frames: int, seed: int,

@@ -1,9 +1,10 @@
-"""Where on a maze each option is used: the option maps of :func:`torchrl_oirl.runs.oirl.evaluate_on`."""
+"""Where on a maze each option is used: the option maps (MiniGrid) and option paths (Ant-Maze / Ant-Push)
+of :func:`torchrl_oirl.runs.oirl.evaluate_on`."""
 from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["plot_option_maps"]
+__all__ = ["plot_option_maps", "plot_option_paths"]
 
 
 def plot_option_maps(path: str | Path, option_maps: dict[str, dict], title: str) -> None:
@@ -49,6 +50,48 @@ def plot_option_maps(path: str | Path, option_maps: dict[str, dict], title: str)
         ax.set_yticks([])
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_option_paths(path: str | Path, option_paths: dict[str, list[dict]], title: str) -> None:
+    """One panel per entry: the torso's path of each traced episode, each segment coloured by the option
+    in use, a cross at each switch — whether switches line up with the sub-goals (the maze's corners,
+    the block) is read off the picture."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    panels = {name: eps for name, eps in option_paths.items() if eps}
+    if not panels:
+        return
+    k = 1 + max(max(ep["option"]) for eps in panels.values() for ep in eps if ep["option"])
+    cmap = plt.get_cmap("tab10", max(k, 2))
+    cols = min(len(panels), 4)
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.4 * rows), squeeze=False)
+    for ax in axes.flat[len(panels):]:
+        ax.axis("off")
+    for ax, (name, episodes) in zip(axes.flat, panels.items()):
+        switches = 0
+        for ep in episodes:
+            xy, opt = np.asarray(ep["xy"], dtype=float), np.asarray(ep["option"])
+            for t in range(len(xy) - 1):
+                ax.plot(xy[t:t + 2, 0], xy[t:t + 2, 1], color=cmap(int(opt[t])), lw=1)
+            at = np.flatnonzero(np.diff(opt) != 0) + 1
+            switches += len(at)
+            ax.scatter(xy[at, 0], xy[at, 1], marker="x", s=12, color="k", lw=0.8)
+            ax.scatter(xy[:1, 0], xy[:1, 1], marker="o", s=10, color="k")
+        ax.set_aspect("equal")
+        ax.set_title(f"{name}\n{len(episodes)} episodes, {switches} switches (every 5th step)", fontsize=7)
+        ax.tick_params(labelsize=6)
+    handles = [plt.Line2D([], [], color=cmap(i), label=f"option {i}") for i in range(k)]
+    fig.legend(handles=handles, loc="lower center", ncol=k, fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -49,7 +49,8 @@ __all__ = ["OIRLTrainingConfig", "TRAIN_FIELDS", "MissingExpertError", "method_n
            "validate_training_fields", "resolve_experts", "train_and_evaluate", "train_ground_truth",
            "run_transfer_task", "run_recipe", "write_transfer_report", "log_metrics", "log_plots", "log_table",
            "recipe_command", "sweep_run_dir", "option_usage_table", "TransferTask", "oirl_kwargs",
-           "evaluate_transfer", "add_expert_row", "add_ground_truth_row", "add_reward_transfer"]
+           "evaluate_transfer", "add_expert_row", "add_ground_truth_row", "add_reward_transfer",
+           "start_transfer_task", "transfer_methods"]
 
 
 def oirl_kwargs(cfg, *, env_name: str, demos, num_options: int, seed: int, run_dir: str | Path,
@@ -154,6 +155,26 @@ def add_reward_transfer(cfg, task: TransferTask, learned: dict[str, tuple[Any, A
                 eval_episodes=cfg.eval_episodes, progress=cfg.progress, logger=cfg.logger)
 
 
+def start_transfer_task(cfg, *, source_env: str, targets: Sequence[str], expert: str):
+    """The transfer loop's first step: ``cfg.num_demos`` demonstrations of ``expert`` on ``source_env``
+    (cached, seed ``cfg.seed``) and the :class:`~torchrl_oirl.runs.task.TransferTask` they open.
+    Returns ``(task, demos, expert_actor)``."""
+    print(f"[{source_env}] expert demonstrations: {cfg.num_demos} trajectories of {expert!r}")
+    demos, demo_meta, expert_actor, expert_meta = expert_demonstrations(source_env, expert, cfg.num_demos, cfg.seed)
+    print(f"      {demo_meta['num_transitions']} transitions, expert return {demo_meta['expert_return_mean']:.3g}")
+    return TransferTask.from_demonstrations(source_env, targets, expert_meta, demo_meta), demos, expert_actor
+
+
+def transfer_methods(cfg, task: TransferTask):
+    """``(k, depth, name)`` for each number of options of ``cfg.options`` (K = 1: AIRL), announcing each run."""
+    for k in cfg.options:
+        depth = method_depth(cfg, k)
+        name = method_name(k, depth)
+        print(f"[{task.source}] training {name}, {cfg.total_frames} steps; "
+              f"then direct policy transfer to {', '.join(task.targets)}")
+        yield k, depth, name
+
+
 def run_transfer_task(cfg, *, source_env: str, targets: Sequence[str], expert: str,
                       root: str | Path) -> TransferTask:
     """Train every K of ``cfg.options`` on ``source_env`` and evaluate on ``[source_env, *targets]``.
@@ -164,16 +185,9 @@ def run_transfer_task(cfg, *, source_env: str, targets: Sequence[str], expert: s
     expert/demo metadata and the optional ``reward_transfer`` results.
     """
     root = Path(root)
-    print(f"[{source_env}] expert demonstrations: {cfg.num_demos} trajectories of {expert!r}")
-    demos, demo_meta, expert_actor, expert_meta = expert_demonstrations(source_env, expert, cfg.num_demos, cfg.seed)
-    print(f"      {demo_meta['num_transitions']} transitions, expert return {demo_meta['expert_return_mean']:.3g}")
-    task = TransferTask.from_demonstrations(source_env, targets, expert_meta, demo_meta)
+    task, demos, expert_actor = start_transfer_task(cfg, source_env=source_env, targets=targets, expert=expert)
     learned = {}
-    for k in cfg.options:
-        depth = method_depth(cfg, k)
-        name = method_name(k, depth)
-        print(f"[{source_env}] training {name}, {cfg.total_frames} steps; "
-              f"then direct policy transfer to {', '.join(targets)}")
+    for k, depth, name in transfer_methods(cfg, task):
         out = train_and_evaluate(cfg, env_name=source_env, demos=demos, num_options=k, seed=cfg.seed,
                                  run_dir=method_run_dir(root, k, depth), eval_envs=task.envs,
                                  hparams={"source_env": source_env})

@@ -12,7 +12,7 @@ from torchrl_oirl.runs.common import git_commit
 from torchrl_oirl.runs.curves import learning_curve
 from torchrl_oirl.runs.entry import recipe_command
 from torchrl_oirl.runs.logs import log_plots, log_table
-from torchrl_oirl.runs.option_maps import plot_option_maps
+from torchrl_oirl.runs.option_maps import plot_option_maps, plot_option_paths
 from torchrl_oirl.runs.report import (
     format_table,
     plot_learning_curves,
@@ -53,7 +53,8 @@ def write_transfer_report(root: str | Path, cfg, tasks: Sequence[TransferTask], 
                           curve_label: str = "ground-truth reward per step (training batches)") -> dict[str, Any]:
     """Print and write the transfer table of ``tasks`` (``columns``: the envs shown, in order),
     ``transfer_table.{txt,csv}``, ``transfer.png`` (bars), ``learning_curves.png``,
-    ``option_usage.png`` (on the mazes also ``option_maps.png``) and ``results.json`` under ``root``; returns the
+    ``option_usage.png`` (on the MiniGrid mazes also ``option_maps.png``, on Ant-Maze / Ant-Push
+    ``option_paths.png``) and ``results.json`` under ``root``; returns the
     results dict."""
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
@@ -99,6 +100,11 @@ def write_transfer_report(root: str | Path, cfg, tasks: Sequence[TransferTask], 
     if maps:  # the MiniGrid mazes: the option on the grid cells, with the sub-task boundary
         plots.append(root / "option_maps.png")
         plot_option_maps(plots[-1], maps, "option per cell in the evaluation episodes")
+    paths = {f"{row}, {env}": cell["option_paths"] for task in tasks for row, cells in task.values.items()
+             for env, cell in cells.items() if env in columns and cell.get("option_paths")}
+    if paths:  # Ant-Maze / Ant-Push: the option along the torso's path
+        plots.append(root / "option_paths.png")
+        plot_option_paths(plots[-1], paths, "option along the torso's path in the evaluation episodes")
     log_plots(plots, cfg.logger)
     result = {
         "config": asdict(cfg), "command": recipe_command(), "commit": git_commit(),

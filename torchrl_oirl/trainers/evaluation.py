@@ -7,11 +7,23 @@ over-count short episodes (an Ant that falls at step 30 finishes before a health
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 __all__ = ["evaluate_policy", "episode_quotas", "option_usage_stats"]
+
+
+class _Episode(NamedTuple):
+    """One finished evaluation episode."""
+
+    ret: float
+    length: int
+    options: list[int]  # the option at each step (empty without ``return_options``)
+    trace: list[torch.Tensor]  # ``trace_key``'s value at each step (empty without it)
+    final: torch.Tensor | None  # ``td["next", final_key]`` at the last step
 
 
 def episode_quotas(num_episodes: int, num_envs: int) -> list[int]:
@@ -94,7 +106,7 @@ def evaluate_policy(
     beta_key = getattr(keys, "termination_prob", "termination_prob")
     init_key = getattr(keys, "is_init", "is_init")
     finished = torch.zeros(n, dtype=torch.long)
-    per_env: list[list[tuple[float, int, list[int]]]] = [[] for _ in range(n)]
+    per_env: list[list[_Episode]] = [[] for _ in range(n)]
     ep_ret = torch.zeros(n, dtype=torch.float64)
     ep_len = torch.zeros(n, dtype=torch.long)
     traces: list[list[int]] = [[] for _ in range(n)]
@@ -128,7 +140,7 @@ def evaluate_policy(
             done = nxt.get("done").reshape(n).cpu()
             for i in (done & counting).nonzero().flatten().tolist():
                 final = nxt.get(final_key)[i].cpu() if final_key is not None else None
-                per_env[i].append((float(ep_ret[i]), int(ep_len[i]), traces[i], key_traces[i], final))
+                per_env[i].append(_Episode(float(ep_ret[i]), int(ep_len[i]), traces[i], key_traces[i], final))
                 finished[i] += 1
             for i in done.nonzero().flatten().tolist():
                 traces[i] = []
@@ -145,15 +157,15 @@ def evaluate_policy(
             )
     episodes = [ep for runs in per_env for ep in runs]
     out: dict = {
-        "returns": torch.tensor([ep[0] for ep in episodes], dtype=torch.float32),
-        "lengths": torch.tensor([ep[1] for ep in episodes], dtype=torch.long),
+        "returns": torch.tensor([ep.ret for ep in episodes], dtype=torch.float32),
+        "lengths": torch.tensor([ep.length for ep in episodes], dtype=torch.long),
     }
     if trace_key is not None:
-        out["key_traces"] = [torch.stack(ep[3]) for ep in episodes]
+        out["key_traces"] = [torch.stack(ep.trace) for ep in episodes]
     if final_key is not None:
-        out["finals"] = torch.stack([ep[4] for ep in episodes])
+        out["finals"] = torch.stack([ep.final for ep in episodes])
     if return_options:
-        option_traces = [ep[2] for ep in episodes]
+        option_traces = [ep.options for ep in episodes]
         out["option_traces"] = option_traces
         num_options = int(getattr(policy, "num_options", 1))
         out["options"] = option_usage_stats(option_traces, num_options, betas)

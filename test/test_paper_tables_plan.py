@@ -1,0 +1,44 @@
+"""benchmarks/paper_tables.py's plan: every cell of every table has its runs, keys are unique, the report
+marks what is missing as partial."""
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+paper_tables = pytest.importorskip("paper_tables")
+
+
+def test_plan_covers_every_cell_once():
+    runs = paper_tables.plan()
+    keys = [paper_tables.run_key(r) for r in runs]
+    assert len(keys) == len(set(keys))
+    for table, spec in paper_tables.TABLES.items():
+        rows = [r for r in runs if r["table"] == table]
+        for target in (t for ts in spec["tasks"].values() for t in ts):
+            for method in paper_tables.METHODS:
+                assert len([r for r in rows if r["method"] == method and target in r["targets"]]) == len(spec["seeds"])
+            gt = [r for r in rows if r["method"] == "ground truth" and target in r["targets"]]
+            assert len(gt) == len(spec["gt_seeds"]), (table, target)
+
+
+def test_hierarchical_ground_truth_is_one_locomotion_run_per_body():
+    gt = [r for r in paper_tables.plan() if r["table"] == "hierarchical" and r["method"] == "ground truth"]
+    assert {r["body"]: r["targets"] for r in gt} == {
+        "BigAnt": ["BigAntMaze", "BigAntPush"], "AmputatedAnt": ["AmputatedAntMaze", "AmputatedAntPush"]}
+    assert paper_tables.run_key(gt[0]) == "hierarchical-ground_truth-BigAnt-s0-f5000000"
+
+
+def test_report_is_partial_and_reads_records(tmp_path):
+    records = tmp_path / "records"
+    records.mkdir()
+    run = next(r for r in paper_tables.plan() if r["table"] == "hierarchical" and r["method"] == "AIRL")
+    evals = {env: {"return_mean": 0.5, "return_std": 0.5, "episodes": 100, "success": 0.25}
+             for env in [run["source"], *run["targets"]]}
+    (records / f"{paper_tables.run_key(run)}.json").write_text(json.dumps({**run, "evals": evals}))
+    out = tmp_path / "RESULTS.md"
+    paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
+    text = out.read_text()
+    assert "## hierarchical table (success on the target, direct policy transfer) — PARTIAL: 1 of 20 runs" in text
+    assert "| AIRL | 0.25 (n=1) [0.28]" in text

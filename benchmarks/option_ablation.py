@@ -74,6 +74,9 @@ MECHANISMS: dict[str, OptionSettings] = {
     "slow_beta_high_entropy": replace(CLIPPED_OPTIONS, termination_lr=1e-6, option_entropy_coeff=1.0),
     "slow_beta_high_entropy_mi": replace(CLIPPED_OPTIONS, termination_lr=1e-6, option_entropy_coeff=1.0,
                                          diversity_coeff=0.5),
+    # the defaults with β starting (and, at its tiny step size, staying) near 0.05: temporally extended options
+    "slow_beta_high_entropy_low_beta": replace(CLIPPED_OPTIONS, termination_lr=1e-6, option_entropy_coeff=1.0,
+                                               initial_termination_prob=0.05),
 }
 # (phase, env, K, frames), in the order they run: option usage on both mazes, then K = 4 and Ant, then the task
 TASKS = (("usage", "LavaCrossing-M", 2, 100_000), ("usage", "FlowerMaze-R", 2, 100_000),

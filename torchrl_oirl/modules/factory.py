@@ -1,6 +1,8 @@
 """Build a policy over options and its option critic from an env's specs."""
 from __future__ import annotations
 
+import math
+
 from typing import Sequence
 
 import torch
@@ -75,6 +77,8 @@ def make_option_actor_critic(
     option_selection: str = "softmax",
     epsilon: float = 0.1,
     detach_termination: bool = False,
+    initial_termination_prob: float | None = None,
+    state_dependent_scale: bool = False,
 ) -> tuple[OptionActor, OptionCritic]:
     """An :class:`OptionActor` and :class:`OptionCritic` sized from ``env``'s specs.
 
@@ -91,6 +95,13 @@ def make_option_actor_critic(
 
     ``detach_termination=True``: β's gradient stops at the option trunk (see :class:`SharedOptionTrunk`).
 
+    ``initial_termination_prob``: β's output bias starts at ``logit(p)`` instead of 0 (β ≈ 0.5), so options
+    start temporally extended (expected duration ≈ 1/p steps); the weights keep their seeded initialisation,
+    so the random draws do not change. ``None``: the plain initialisation. Ignored with one option (no β).
+
+    ``state_dependent_scale=True``: the Gaussian policies' scale is a head output, not a per-option
+    parameter (SAC needs a state-dependent scale; see ``recipes/train_expert_sac.py``).
+
     Example:
         >>> from torchrl.envs import GymEnv
         >>> actor, critic = make_option_actor_critic(GymEnv("Pendulum-v1"), 4)
@@ -100,6 +111,8 @@ def make_option_actor_critic(
     check_num_options(num_options)
     if option_selection not in OPTION_SELECTIONS:
         raise ValueError(f"option_selection must be one of {OPTION_SELECTIONS}, got {option_selection!r}.")
+    if initial_termination_prob is not None and not 0.0 < initial_termination_prob < 1.0:
+        raise ValueError(f"initial_termination_prob must be in (0, 1) (or None), got {initial_termination_prob!r}.")
     if keys is None:
         keys = OptionKeys(observation=observation_keys_for(env))
     obs_keys = list(keys.observation_keys)
@@ -136,6 +149,7 @@ def make_option_actor_critic(
             low=low.reshape(-1, act_dim)[0],
             high=high.reshape(-1, act_dim)[0],
             distribution=distribution,
+            state_dependent_scale=state_dependent_scale,
             in_keys=obs_keys,
         )
     critic = OptionCritic(critic_trunk, num_options, in_keys=obs_keys)
@@ -148,6 +162,9 @@ def make_option_actor_critic(
     else:
         trunk = SharedOptionTrunk(option_trunk, num_options, in_keys=obs_keys, detach_termination=detach_termination)
         selector, termination = trunk.selector, trunk.termination
+    if initial_termination_prob is not None and termination is not None:  # one option has no β
+        with torch.no_grad():
+            termination.module.head.linear.bias.fill_(math.log(initial_termination_prob / (1 - initial_termination_prob)))
     actor = OptionActor(selector, termination, intra, keys=keys)
     actor.observation_normalizer = normalizer
     return actor, critic

@@ -44,6 +44,8 @@ class OIRLTrainingConfig:
                                                                   "when set, β reads stop-gradient trunk features"})
     diversity_coeff: float = field(default=0.0, metadata={
         "help": "λ of the mutual-information bonus λ·(log q(ω|s) − log p(ω)) between options and states (0 = off)"})
+    initial_termination_prob: float = field(default=0.0, metadata={
+        "help": "β's initial level (options start temporally extended, ~1/p steps; 0 = the plain init, β ≈ 0.5)"})
     normalize_option_advantage: bool = field(default=True, metadata={
         "help": "standardise π_Ω's advantage Q(s,ω) − V(s) over the decision points (clipped update)"})
     lookahead_weighting: str = field(default="balanced", metadata={

@@ -42,6 +42,8 @@ class OptionSettings:
             reads stop-gradient trunk features (PPOC's code), so nothing β's loss moves learns faster.
         diversity_coeff: λ of the mutual-information bonus λ·(log q(ω|s) − log p(ω)) that keeps options
             distinguishable (:class:`~torchrl_oirl.trainers.OptionDiversityHook`); 0 = off.
+        initial_termination_prob: β's initial level (its output bias at ``logit(p)``; ``None``: ≈ 0.5), so
+            options start temporally extended; with a tiny ``termination_lr`` β stays near it.
     """
 
     option_loss: str = "clipped"
@@ -53,6 +55,7 @@ class OptionSettings:
     epsilon: float = 0.1
     termination_lr: float | None = 1e-6
     diversity_coeff: float = 0.0
+    initial_termination_prob: float | None = None
 
     def __post_init__(self) -> None:
         for name, value, allowed in (("option_loss", self.option_loss, OPTION_LOSSES),
@@ -65,6 +68,8 @@ class OptionSettings:
                              f"{self.option_entropy_coeff}, {self.deliberation_cost} and {self.diversity_coeff}.")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}.")
+        if self.initial_termination_prob is not None and not 0.0 < self.initial_termination_prob < 1.0:
+            raise ValueError(f"initial_termination_prob must be in (0, 1) (or None), got {self.initial_termination_prob}.")
         if self.termination_lr is not None and not self.termination_lr > 0:
             raise ValueError(f"termination_lr must be > 0 (or None for the policy's), got {self.termination_lr}.")
 
@@ -77,7 +82,8 @@ class OptionSettings:
     def policy_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :func:`~torchrl_oirl.modules.make_option_actor_critic`."""
         return {"option_selection": self.option_selection, "epsilon": self.epsilon,
-                "detach_termination": self.termination_lr is not None}
+                "detach_termination": self.termination_lr is not None,
+                "initial_termination_prob": self.initial_termination_prob}
 
 
 PAPER_OPTIONS = OptionSettings(option_loss="pg", option_entropy_coeff=0.01, termination_lr=None)
@@ -95,4 +101,6 @@ def option_settings_from(cfg) -> OptionSettings:
     given = {name: getattr(cfg, name) for name in defaults.__dataclass_fields__ if hasattr(cfg, name)}
     if given.get("termination_lr") == 0:
         given["termination_lr"] = None  # CLI spelling of "the policy's"
+    if given.get("initial_termination_prob") == 0:
+        given["initial_termination_prob"] = None  # CLI spelling of "the plain initialisation"
     return replace(defaults, **given)

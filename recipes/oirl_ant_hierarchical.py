@@ -1,16 +1,21 @@
 """oIRL on Ant-Maze and Ant-Push, direct policy transfer to BigAnt and Amputated Ant (the paper's Table 3).
 
-    python recipes/train_expert.py --env AntMaze --total-frames 20000000 --export experts/AntMaze.pt
-    python recipes/train_expert.py --env AntPush --total-frames 20000000 --export experts/AntPush.pt
+    python recipes/train_goal_ant.py --body Ant --total-frames 5000000 \
+        --evaluate-composed AntMaze AntPush --export-composed experts/      # the experts (see below)
     python recipes/oirl_ant_hierarchical.py --expert experts/AntMaze.pt experts/AntPush.pt
     python recipes/oirl_ant_hierarchical.py --preset paper --expert experts/AntMaze.pt experts/AntPush.pt
 
-No expert is bundled for these tasks (the paper trains them for 20M steps): train them with
-``recipes/train_expert.py`` and pass one ``--expert`` per task, in the order of ``--tasks``.
+The experts are waypoint experts (:mod:`torchrl_oirl.experts.waypoint`): a goal-reaching Ant locomotion
+policy (PPO on ``AntGoal``'s dense "move toward this point" reward, ``recipes/train_goal_ant.py``) steered
+by a planner over the known maze / push layout, instead of the paper's 20M-step PPO on the sparse task
+reward. Bundled ones (``torchrl_oirl/experts/AntMaze.pt``, ``AntPush.pt``) are used when ``--expert`` is
+not given; their ``.json`` holds the command, seed, commit and success rate over 100 episodes.
 For each task: demonstrations (cached) → for each number of options K (1 = AIRL, 2, 4) train
 oIRL on the task with the normal Ant → run each policy on the same task with each target body
 (``BigAntMaze``, ``AmputatedAntMaze``, ...) → the table (``results.json``,
-``transfer_table.{txt,csv}``, PNG plots) under ``--run-dir``. Rerunning resumes.
+``transfer_table.{txt,csv}``, PNG plots, ``option_paths.png``: the option along the Ant's path) under
+``--run-dir``. Rerunning resumes. The paper-table runs with seeds: ``benchmarks/paper_tables.py --tables
+hierarchical``.
 """
 from __future__ import annotations
 
@@ -40,7 +45,8 @@ class OIRLAntHierarchicalConfig(OIRLTrainingConfig):
         "help": f"target bodies, from {list(BODIES)}: each task is evaluated as <body><task>"})
     total_frames: int = field(default=61_440, metadata={"help": "environment steps per training run"})
     expert: tuple[str, ...] = field(default=(), metadata={
-        "help": "one expert .pt per task, in the order of --tasks (none is bundled: see recipes/train_expert.py)"})
+        "help": "one expert .pt per task, in the order of --tasks (default: the bundled waypoint experts; "
+                "recipes/train_goal_ant.py --export-composed writes them)"})
     ground_truth_frames: int = field(default=0, metadata={
         "help": "if > 0: the ground-truth row, PPO trained this many steps on each target's own reward"})
     reward_transfer_frames: int = field(default=0, metadata={"help": "if > 0: also retrain PPO on the learned reward"})

@@ -146,16 +146,18 @@ def test_oirl_ant_hierarchical(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("recipe", ["oirl_ant_hierarchical", "oirl_locomotion"])
-def test_missing_expert_names_train_expert(recipe, tmp_path, capsys, monkeypatch):
+def test_missing_expert_names_the_training_command(recipe, tmp_path, capsys, monkeypatch):
     env = {"oirl_ant_hierarchical": ["--tasks", "AntPush"], "oirl_locomotion": ["--envs", "Walker2d"]}[recipe]
     # as if nothing were bundled, so the test does not depend on which experts ship
     monkeypatch.setattr("torchrl_oirl.runs.experts.bundled_experts", lambda: [])
     with pytest.raises(SystemExit) as err:
         _recipe(recipe).main(["--preset", "smoke", *env, "--run-dir", str(tmp_path / "r")])
     msg = str(err.value)
-    assert f"No expert for {env[1]}" in msg and f"recipes/train_expert.py --env {env[1]}" in msg
+    how = {"oirl_ant_hierarchical": "recipes/train_goal_ant.py --body Ant --evaluate-composed AntPush",
+           "oirl_locomotion": "recipes/train_expert.py --env Walker2d"}[recipe]
+    assert f"No expert for {env[1]}" in msg and how in msg
     assert not (tmp_path / "r").exists()  # fails before anything is written or trained
-    with pytest.raises(SystemExit, match="train_expert.py"):
+    with pytest.raises(SystemExit, match=how.split()[0]):
         _recipe(recipe).main(["--preset", "smoke", *env, "--expert", str(tmp_path / "nope.pt")])
 
 

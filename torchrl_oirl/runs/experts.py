@@ -12,10 +12,25 @@ class MissingExpertError(FileNotFoundError):
     """No expert for a source env: none bundled and none given (or the given file is missing)."""
 
 
+def _training_command(env: str) -> str:
+    """The command that writes ``experts/<env>.pt``: PPO on the env, or for Ant-Maze / Ant-Push the waypoint
+    expert on a goal-reaching locomotion policy."""
+    from torchrl_oirl.experts.waypoint import task_of
+
+    try:
+        task = task_of(env)
+    except ValueError:
+        return f"python recipes/train_expert.py --env {env} --export experts/{env}.pt"
+    body = env[: -len(task)] + "Ant"
+    return (f"python recipes/train_goal_ant.py --body {body} --evaluate-composed {task} "
+            f"--export-composed experts/   # writes experts/{env}.pt")
+
+
 def resolve_experts(source_envs: Sequence[str], given: Sequence[str]) -> list[str]:
     """One expert (bundled name or ``.pt`` path) per source env: ``given`` in order, else the bundled one.
 
-    Raises :class:`MissingExpertError` naming ``recipes/train_expert.py`` when an env has no
+    Raises :class:`MissingExpertError` naming ``recipes/train_expert.py`` (Ant-Maze / Ant-Push:
+    ``recipes/train_goal_ant.py``) when an env has no
     bundled expert and none was given, or a given file does not exist.
     """
     if given and len(given) != len(source_envs):
@@ -23,8 +38,7 @@ def resolve_experts(source_envs: Sequence[str], given: Sequence[str]) -> list[st
             f"--expert takes one expert per source env ({', '.join(source_envs)}), got {len(given)}: {list(given)}.")
     out = []
     for i, env in enumerate(source_envs):
-        train = (f"train one with\n  python recipes/train_expert.py --env {env} --export experts/{env}.pt\n"
-                 f"then pass it with --expert")
+        train = f"train one with\n  {_training_command(env)}\nthen pass it with --expert"
         if given:
             try:
                 expert_path(given[i])

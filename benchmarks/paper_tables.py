@@ -46,7 +46,7 @@ from run_plan import append_manifest, load_records, pending_runs, run_workers, w
 from torchrl_oirl.experts.waypoint import task_of
 from torchrl_oirl.runs.curves import learning_curve
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl
-from torchrl_oirl.runs.transfer import train_ground_truth
+from torchrl_oirl.runs.transfer import ground_truth_policy
 
 METHODS = {"AIRL": (1, 0), "oIRL-2": (2, 1), "oIRL-4": (4, 1)}  # name: (K, depth)
 TABLES = {
@@ -121,30 +121,50 @@ def composed_ground_truth(run: dict, where: Path, episodes: int) -> dict:
             for env, row in composed.items()}
 
 
+def train_policy(run: dict, where: Path):
+    """Train (or resume; a finished run only loads) the policy of an oIRL/AIRL or PPO ground-truth run.
+    Returns ``(actor, learning curve)``."""
+    episodes = TABLES[run["table"]]["eval_episodes"]
+    if run["method"] == "ground truth":
+        actor = ground_truth_policy(run["targets"][0], total_frames=run["frames"], seed=run["seed"], run_dir=where,
+                                    eval_episodes=min(episodes, 10), progress=False)
+        return actor, []
+    k, depth = METHODS[run["method"]]
+    demos, _, _, _ = expert_demonstrations(run["source"], run["source"], 50, 0)
+    out = train_oirl(env_name=run["source"], demos=demos, num_options=k, depth=depth, total_frames=run["frames"],
+                     seed=run["seed"], run_dir=where, lookahead_samples=512, eval_every=10,
+                     eval_episodes=min(episodes, 10), progress=False)
+    return out["actor"], learning_curve(out["history"], "eval/return_mean")
+
+
+def evaluate_run(run: dict, actor, *, deterministic: bool = True) -> dict:
+    """The run's policy on its source (oIRL/AIRL) and targets, ``eval_episodes`` independent episodes each."""
+    envs = run["targets"] if run["method"] == "ground truth" else [run["source"], *run["targets"]]
+    episodes = TABLES[run["table"]]["eval_episodes"]
+    return {env: _cell(evaluate_on(env, actor, episodes, seed=1000 + run["seed"], deterministic=deterministic))
+            for env in envs}
+
+
+def samples_policy(run: dict) -> bool:
+    """The MiniGrid mazes are deterministic (fixed start, layout, goal): a deterministic policy runs the same
+    episode every time, so the maze table also evaluates the sampled (stochastic) policy, as MiniGrid's
+    reference scripts do (rl-starter-files evaluate without ``--argmax``)."""
+    return run["table"] == "maze"
+
+
 def train_one(run: dict, records: Path, run_dir: Path) -> dict:
     t0 = time.time()
-    spec = TABLES[run["table"]]
-    episodes = spec["eval_episodes"]
     where = run_dir / run_key(run)
+    extra = {}
     if run["method"] == "ground truth" and "body" in run:
-        evals = composed_ground_truth(run, where, episodes)
-        curve = []
-    elif run["method"] == "ground truth":
-        target = run["targets"][0]
-        res = train_ground_truth(target, total_frames=run["frames"], seed=run["seed"], run_dir=where,
-                                 eval_episodes=episodes, progress=False)
-        evals = {target: _cell(res)}
+        evals = composed_ground_truth(run, where, TABLES[run["table"]]["eval_episodes"])
         curve = []
     else:
-        k, depth = METHODS[run["method"]]
-        demos, _, _, _ = expert_demonstrations(run["source"], run["source"], 50, 0)
-        out = train_oirl(env_name=run["source"], demos=demos, num_options=k, depth=depth, total_frames=run["frames"],
-                         seed=run["seed"], run_dir=where, lookahead_samples=512, eval_every=10,
-                         eval_episodes=min(episodes, 10), progress=False)
-        evals = {env: _cell(evaluate_on(env, out["actor"], episodes, seed=1000 + run["seed"]))
-                 for env in [run["source"], *run["targets"]]}
-        curve = learning_curve(out["history"], "eval/return_mean")
-    record = {**run, "evals": evals, "curve_eval_return": curve, "seconds": time.time() - t0,
+        actor, curve = train_policy(run, where)
+        evals = evaluate_run(run, actor)
+        if samples_policy(run):
+            extra["evals_sampled"] = evaluate_run(run, actor, deterministic=False)
+    record = {**run, "evals": evals, **extra, "curve_eval_return": curve, "seconds": time.time() - t0,
               "commit": git_head(), "command": command_line()}
     write_json_atomic(records / f"{run_key(run)}.json", record)
     # results/MANIFEST for the default records directory
@@ -160,6 +180,46 @@ def _mean_std(values: list[float]) -> str:
     return f"{statistics.fmean(values):.2f} ± {statistics.pstdev(values):.2f}" if len(values) > 1 else f"{values[0]:.2f}"
 
 
+def _table_lines(rows: list[dict], spec: dict, targets: list[str], evals: str, per_seed: list, what: str) -> list[str]:
+    """One table in the paper's layout (rows: methods, columns: targets) from ``rows[i][evals]``; appends the
+    per-seed values to ``per_seed``."""
+    key = "success" if spec["metric"] == "success" else "return_mean"
+    lines = ["| method | " + " | ".join(targets) + " |", "|---|" + "---|" * len(targets)]
+    gt_means = {t: statistics.fmean(v) for t in targets if (v := [
+        r[evals][t][key] for r in rows if r["method"] == "ground truth" and t in r[evals]])}
+    for i, row in enumerate(ROW_NAMES):
+        cells = []
+        for target in targets:
+            hits = [r for r in rows if r["method"] == row and target in r[evals]]
+            vals = [r[evals][target][key] for r in hits]
+            per_seed += [[r["table"], row, target, r["seed"], what, r[evals][target][key]] for r in hits]
+            frac = f", {statistics.fmean(vals) / gt_means[target]:.2f} of GT" if vals and gt_means.get(target) else ""
+            cells.append(f"{_mean_std(vals)} (n={len(vals)}) [{spec['paper'][target][i]}]{frac}")
+        lines.append(f"| {row} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def backfill_sampled(records: Path, run_dirs: list[Path]) -> None:
+    """Add the sampled-policy evaluation to finished records that lack it (written before it existed),
+    from the run's finished checkpoint in one of ``run_dirs`` (the policy is loaded, not retrained)."""
+    for path in sorted(records.glob("*.json")):
+        record = json.loads(path.read_text())
+        if "evals_sampled" in record or not samples_policy(record) or "body" in record:
+            continue
+        where = next((d / path.stem for d in run_dirs if (d / path.stem / "checkpoints" / "latest.pt").is_file()), None)
+        if where is None:
+            print(f"{path.stem}: no checkpoint under {', '.join(map(str, run_dirs))}; left as it is")
+            continue
+        run = {k: record[k] for k in ("table", "method", "source", "targets", "seed", "frames")}
+        actor, _ = train_policy(run, where)
+        record["evals_sampled"] = evaluate_run(run, actor, deterministic=False)
+        record["evals_sampled_commit"] = git_head()
+        record["evals_sampled_command"] = command_line()
+        write_json_atomic(path, record)
+        print(f"{path.stem}: sampled " + ", ".join(f"{env} {e.get('success', e['return_mean']):.2f}"
+                                                 for env, e in record["evals_sampled"].items()))
+
+
 def report(args) -> None:
     """RESULTS.md: each table in the paper's layout (rows: methods, columns: targets), partial until complete."""
     records = load_records(args.records)
@@ -172,47 +232,36 @@ def report(args) -> None:
         runs = [r for r in plan() if r["table"] == table]
         finished = [r for r in runs if run_key(r) in done]
         metric = spec["metric"]
+        key = "success" if metric == "success" else "return_mean"
         targets = [t for ts in spec["tasks"].values() for t in ts]
         state = "complete" if len(finished) == len(runs) else f"PARTIAL: {len(finished)} of {len(runs)} runs"
         lines += [f"## {table} table ({metric} on the target, direct policy transfer) — {state}", "",
                   f"Budget: {spec['frames']} steps per oIRL/AIRL run, {spec['gt_frames']} for ground truth; "
-                  f"{spec['eval_episodes']} evaluation episodes per seed.", "",
-                  "| method | " + " | ".join(targets) + " |", "|---|" + "---|" * len(targets)]
+                  f"{spec['eval_episodes']} evaluation episodes per seed.", ""]
+        rows = [r for r in records if r["table"] == table]
         per_seed = []
-        key = "success" if metric == "success" else "return_mean"
-        gt_means = {t: statistics.fmean(v) for t in targets if (v := [
-            r["evals"][t][key] for r in records if r["table"] == table and r["method"] == "ground truth"
-            and t in r["evals"]])}
-        for i, row in enumerate(ROW_NAMES):
-            cells = []
-            for target in targets:
-                vals = [r["evals"][target][key] for r in records
-                        if r["table"] == table and r["method"] == row and target in r["evals"]]
-                per_seed += [[table, row, target, r["seed"], r["evals"][target][key]] for r in records
-                             if r["table"] == table and r["method"] == row and target in r["evals"]]
-                frac = ""
-                if vals and gt_means.get(target):
-                    frac = f", {statistics.fmean(vals) / gt_means[target]:.2f} of GT"
-                cells.append(f"{_mean_std(vals)} (n={len(vals)}) [{spec['paper'][target][i]}]{frac}")
-            lines.append(f"| {row} | " + " | ".join(cells) + " |")
-        lines.append("")
-        sources = list(spec["tasks"])
-        lines += [f"On the source env (the same policies, {metric}):", "",
-                  "| method | " + " | ".join(sources) + " |", "|---|" + "---|" * len(sources)]
-        for row in ROW_NAMES[:-1]:
-            cells = [_mean_std([r["evals"][src][key] for r in records if r["table"] == table and r["method"] == row
-                                and src in r["evals"]]) for src in sources]
-            lines.append(f"| {row} | " + " | ".join(cells) + " |")
-        lines.append("")
+        for evals, what in (("evals", "deterministic policy"), ("evals_sampled", "sampled (stochastic) policy")):
+            if not any(evals in r for r in rows):
+                continue
+            lines += [f"{what.capitalize()}, on the targets:", ""]
+            lines += _table_lines([r for r in rows if evals in r], spec, targets, evals, per_seed, what)
+            sources = list(spec["tasks"])
+            lines += [f"The same policies on the source env ({what}, {metric}):", "",
+                      "| method | " + " | ".join(sources) + " |", "|---|" + "---|" * len(sources)]
+            for row in ROW_NAMES[:-1]:
+                cells = [_mean_std([r[evals][src][key] for r in rows if r["method"] == row and src in r.get(evals, {})])
+                         for src in sources]
+                lines.append(f"| {row} | " + " | ".join(cells) + " |")
+            lines.append("")
         usage = [f"- {r['method']} seed {r['seed']} on {env}: shares "
                  f"{'/'.join(f'{100 * x:.0f}' for x in e['options']['option_share'])} %, "
                  f"{e['options']['switches_per_episode']:.1f} switches per episode"
-                 for r in records if r["table"] == table for env, e in r["evals"].items() if e.get("options")]
+                 for r in rows for env, e in r["evals"].items() if e.get("options")]
         if usage:
-            lines += ["Option usage (evaluation episodes):", "", *usage, ""]
+            lines += ["Option usage (deterministic evaluation episodes):", "", *usage, ""]
         csv_path = args.records.parent / f"{table}_per_seed.csv"
         with open(csv_path, "w", newline="") as f:
-            csv.writer(f).writerows([["table", "method", "target", "seed", metric], *per_seed])
+            csv.writer(f).writerows([["table", "method", "target", "seed", "policy", metric], *per_seed])
     text = "\n".join(lines) + "\n"
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
@@ -228,8 +277,16 @@ def main(argv=None) -> None:
     p.add_argument("--max-runs", type=int, default=0, help="at most this many pending runs now (0: all)")
     p.add_argument("--tables", nargs="*", default=list(TABLES), choices=list(TABLES))
     p.add_argument("--report", action="store_true", help="only write RESULTS.md from the finished runs")
+    p.add_argument("--backfill-sampled", nargs="+", type=Path, default=None, metavar="RUN_DIR", help=(
+        "only add the sampled-policy evaluation to the maze records that lack it, from the finished "
+        "checkpoints under these run directories (the default --run-dir is not searched unless given)"))
     p.add_argument("--one", default="", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.backfill_sampled:
+        set_threads(1)
+        backfill_sampled(args.records, args.backfill_sampled)
+        report(args)
+        return
     if args.one:
         set_threads(1)
         train_one(json.loads(args.one), args.records, args.run_dir)

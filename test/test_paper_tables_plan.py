@@ -42,3 +42,15 @@ def test_report_is_partial_and_reads_records(tmp_path):
     text = out.read_text()
     assert "## hierarchical table (success on the target, direct policy transfer) — PARTIAL: 1 of 20 runs" in text
     assert "| AIRL | 0.25 (n=1) [0.28]" in text
+
+
+def test_backfill_leaves_records_without_a_checkpoint_alone(tmp_path, capsys):
+    records = tmp_path / "records"
+    records.mkdir()
+    run = next(r for r in paper_tables.plan() if r["table"] == "maze" and r["method"] == "AIRL")
+    body = json.dumps({**run, "evals": {}})
+    (records / f"{paper_tables.run_key(run)}.json").write_text(body)
+    paper_tables.main(["--records", str(records), "--out", str(tmp_path / "R.md"), "--backfill-sampled", str(tmp_path)])
+    assert "no checkpoint under" in capsys.readouterr().out
+    assert (records / f"{paper_tables.run_key(run)}.json").read_text() == body
+    assert paper_tables.samples_policy(run) and not paper_tables.samples_policy({"table": "gait"})

@@ -46,7 +46,7 @@ from torchrl_oirl.trainers import OnPolicyTrainer, seed_everything
 
 __all__ = ["OIRLTrainingConfig", "TRAIN_FIELDS", "MissingExpertError", "method_name", "method_depth",
            "method_run_dir", "EXPERT_ROW", "GROUND_TRUTH_ROW",
-           "validate_training_fields", "resolve_experts", "train_and_evaluate", "train_ground_truth",
+           "validate_training_fields", "resolve_experts", "train_and_evaluate", "train_ground_truth", "ground_truth_policy",
            "run_transfer_task", "run_recipe", "write_transfer_report", "log_metrics", "log_plots", "log_table",
            "recipe_command", "sweep_run_dir", "option_usage_table", "TransferTask", "oirl_kwargs",
            "evaluate_transfer", "add_expert_row", "add_ground_truth_row", "add_reward_transfer",
@@ -101,7 +101,17 @@ def train_and_evaluate(cfg, *, env_name: str, demos, num_options: int, seed: int
 
 def train_ground_truth(env_name: str, *, total_frames: int, seed: int, run_dir: str | Path, eval_episodes: int,
                        device: str = "cpu", logger: str = "csv", progress: bool = True) -> dict[str, float]:
-    """The table's ground-truth row: PPO (one option) on ``env_name``'s own reward; resumes from ``run_dir``."""
+    """The table's ground-truth row: PPO (one option) on ``env_name``'s own reward
+    (:func:`ground_truth_policy`, resumes from ``run_dir``), evaluated over ``eval_episodes``."""
+    actor = ground_truth_policy(env_name, total_frames=total_frames, seed=seed, run_dir=run_dir,
+                                eval_episodes=eval_episodes, device=device, logger=logger, progress=progress)
+    return cell_stats(evaluate_on(env_name, actor, eval_episodes, seed + 1))
+
+
+def ground_truth_policy(env_name: str, *, total_frames: int, seed: int, run_dir: str | Path, eval_episodes: int = 10,
+                        device: str = "cpu", logger: str = "csv", progress: bool = True):
+    """PPO (one option) trained on ``env_name``'s own reward; resumes from ``run_dir`` (a finished run
+    only loads its weights). Returns the actor."""
     seed_everything(seed)  # before the networks: their initial weights come from torch's generator
     n_envs = family_defaults(env_name).num_envs
     env_fn = lambda: make_training_env(env_name, 1, num_envs=n_envs)  # noqa: E731
@@ -114,7 +124,7 @@ def train_ground_truth(env_name: str, *, total_frames: int, seed: int, run_dir: 
         run_dir=run_dir, logger=logger, exp_name=Path(run_dir).name,
     )
     trainer.train()
-    return cell_stats(evaluate_on(env_name, actor, eval_episodes, seed + 1))
+    return actor
 
 
 def add_expert_row(cfg, task: TransferTask, expert_actor) -> None:

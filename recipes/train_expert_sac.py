@@ -1,0 +1,361 @@
+"""Train an expert with SAC on the ground-truth reward of a continuous-action env (CleanRL-style, TorchRL pieces).
+
+    python recipes/train_expert_sac.py --env Ant --total-frames 1000000 --seed 0
+    python recipes/train_expert_sac.py --env Ant --export runs/expert-sac-Ant-s0/Ant-sac.pt   # an expert file
+
+SAC v2 (Haarnoja et al. 2018, "Soft Actor-Critic Algorithms and Applications"): twin Q networks with
+Polyak-averaged targets, a tanh-squashed Gaussian actor, the entropy coefficient α tuned towards the
+target entropy −dim(A); one gradient step per env step (``--utd``) after ``--learning-starts`` steps of
+uniformly random actions. PPO plateaus in the tens on this repo's Ant reward; SAC is the expert recipe
+that gets past 1000 there.
+
+The exported file is an ordinary one-option expert: an :class:`~torchrl_oirl.modules.OptionActor` built by
+``make_option_actor_critic(env, 1, num_cells=..., normalize_observations=False, distribution="tanh_normal",
+state_dependent_scale=True)``, which ``load_expert``, ``collect_demonstrations`` and ``evaluate_policy``
+use unchanged. SAC trains that very actor: the SAC policy (TorchRL's ``ProbabilisticActor`` with a
+``TanhNormal``) reads ``(loc, scale)`` of option 0 from the option actor's intra-option Gaussian policy
+(:class:`OptionZeroGaussian`), so both share one set of parameters, and the env is stepped by the
+option actor itself (RANDOM exploration), i.e. by the policy that gets exported.
+
+Checkpoints: ``<run_dir>/checkpoints/latest.pt`` every ``--checkpoint-every`` frames and at the end
+(actor, Q networks and their targets, α, the optimiser, the frame count, the learning curve, the RNG
+states); rerunning the same command resumes from it, and a finished run goes straight to the final
+evaluation. The replay buffer is *not* saved (1M Ant transitions are ~0.9 GB): after a resume the buffer
+refills for ``--learning-starts`` frames with the current policy (no updates meanwhile), so a resumed
+run is not bit-identical to an uninterrupted one.
+
+Outputs: ``<run_dir>/config.json``, ``curve.csv`` (frames, deterministic eval return), the CSV scalars
+of the logger, ``results.json`` and, with ``--export``, the expert ``.pt`` + ``.json``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import SACLoss, SoftUpdate
+
+from torchrl_oirl.cli import parse_config, save_config
+from torchrl_oirl.data.demos import atomic_file
+from torchrl_oirl.experts import save_expert
+from torchrl_oirl.modules import OptionActor, make_option_actor_critic
+from torchrl_oirl.runs import family_defaults, git_commit, make_training_env
+from torchrl_oirl.trainers import CheckpointError, evaluate_policy, load_checkpoint, save_checkpoint, seed_everything
+from torchrl_oirl.trainers.checkpoint import capture_rng_state, env_rng_state, restore_rng_state, set_env_rng_state
+from torchrl_oirl.trainers.logging import log_metrics, make_logger, rewrite_csv_logs
+from torchrl_oirl.trainers.on_policy import EVAL_SEED_OFFSET
+
+CHECKPOINT_FORMAT = 1
+# the transition entries SAC reads (the option keys the option env adds are not stored)
+STORED_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),
+               ("next", "terminated"))
+
+
+@dataclass
+class SACExpertConfig:
+    """Expert training with SAC on the ground-truth reward (defaults: the SAC paper / CleanRL for MuJoCo)."""
+
+    env: str = field(default="Ant", metadata={"help": "registered continuous-action env (torchrl_oirl.envs.registered_envs())"})
+    total_frames: int = field(default=1_000_000, metadata={"help": "environment steps"})
+    learning_starts: int = field(default=5000, metadata={"help": "uniformly random actions (and no updates) for this many "
+                                                                 "steps; after a resume, steps that refill the buffer"})
+    batch_size: int = field(default=256, metadata={"help": "transitions per gradient step"})
+    buffer_size: int = field(default=1_000_000, metadata={"help": "replay buffer capacity (transitions)"})
+    gamma: float = field(default=0.99, metadata={"help": "discount"})
+    tau: float = field(default=0.005, metadata={"help": "Polyak factor of the target Q networks"})
+    actor_lr: float = field(default=3e-4, metadata={"help": "Adam step size of the actor"})
+    q_lr: float = field(default=3e-4, metadata={"help": "Adam step size of the Q networks"})
+    alpha_lr: float = field(default=3e-4, metadata={"help": "Adam step size of log α (tuned towards entropy −dim(A))"})
+    alpha_init: float = field(default=1.0, metadata={"help": "initial entropy coefficient α"})
+    utd: float = field(default=1.0, metadata={"help": "gradient steps per env step (update-to-data ratio)"})
+    num_envs: int = field(default=1, metadata={"help": "envs stepped in one batch (each step adds num_envs transitions)"})
+    num_cells: tuple[int, ...] = field(default=(256, 256), metadata={"help": "hidden sizes of the actor (the expert's trunk)"})
+    q_num_cells: tuple[int, ...] = field(default=(256, 256), metadata={"help": "hidden sizes of each Q network (ReLU)"})
+    max_episode_steps: int = field(default=0, metadata={"help": "episode horizon; 0 = the env's own (Ant: 1000). "
+                                                                "Shorter only for quick checks"})
+    eval_every: int = field(default=20_000, metadata={"help": "frames between deterministic evaluations (0 = none)"})
+    eval_episodes: int = field(default=10, metadata={"help": "episodes per periodic evaluation"})
+    final_episodes: int = field(default=100, metadata={"help": "deterministic episodes of the final evaluation"})
+    log_every: int = field(default=5000, metadata={"help": "frames between logged/printed training scalars"})
+    checkpoint_every: int = field(default=50_000, metadata={"help": "frames between checkpoints (one more at the end)"})
+    seed: int = field(default=0, metadata={"help": "seed of torch, numpy and the envs"})
+    threads: int = field(default=1, metadata={"help": "torch threads"})
+    logger: str = field(default="csv", metadata={"help": "csv | wandb | none"})
+    run_dir: str = field(default="", metadata={"help": "run directory (default runs/expert-sac-<env>-s<seed>)"})
+    export: str = field(default="", metadata={"help": "write the final policy as an expert file (.pt + .json)"})
+
+    def validate(self) -> None:
+        positive = ("total_frames", "batch_size", "buffer_size", "num_envs", "eval_episodes", "final_episodes",
+                    "log_every", "checkpoint_every", "threads")
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}; pass --{name.replace('_', '-')} 1 "
+                                 f"or more.")
+        if not self.utd > 0:
+            raise ValueError(f"utd (gradient steps per env step) must be > 0, got {self.utd}; pass e.g. --utd 1.")
+        for name in ("learning_starts", "eval_every", "max_episode_steps"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}; pass --{name.replace('_', '-')} 0 "
+                                 f"or more.")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {self.gamma}; the SAC default is --gamma 0.99.")
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"tau must be in (0, 1], got {self.tau}; the SAC default is --tau 0.005.")
+        for name in ("actor_lr", "q_lr", "alpha_lr", "alpha_init"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}.")
+        if not self.num_cells or not self.q_num_cells or min(*self.num_cells, *self.q_num_cells) < 1:
+            raise ValueError(f"num_cells and q_num_cells must be non-empty lists of positive sizes, got "
+                             f"{self.num_cells} and {self.q_num_cells}; e.g. --num-cells 256 256.")
+        if self.logger not in ("csv", "wandb", "none"):
+            raise ValueError(f"logger must be csv, wandb or none, got {self.logger!r}")
+        if family_defaults(self.env).distribution == "categorical":  # an unknown env raises its own clear error
+            raise ValueError(f"env {self.env!r} has a discrete action space. SAC needs a continuous action space; "
+                             f"use recipes/train_expert.py (PPO).")
+
+
+PRESETS = {
+    "paper": {},  # the defaults are the SAC paper's MuJoCo settings at 1M steps
+    "smoke": {"total_frames": 2000, "learning_starts": 500, "batch_size": 64, "buffer_size": 10_000,
+              "max_episode_steps": 200, "eval_every": 1000, "eval_episodes": 2, "final_episodes": 2,
+              "log_every": 500, "checkpoint_every": 1000, "num_cells": (64, 64), "q_num_cells": (64, 64)},
+}
+
+
+# ----------------------------------------------------------------------------- networks
+class OptionZeroGaussian(nn.Module):
+    """``(loc, scale)`` of option 0 of an intra-option Gaussian policy (``params`` gives ``[..., K=1, A]``):
+    the SAC actor's network, with the option actor's own parameters."""
+
+    def __init__(self, intra_option_policy):
+        super().__init__()
+        self.intra_option_policy = intra_option_policy
+
+    def forward(self, *observations: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc, scale = self.intra_option_policy.params(*observations)
+        return loc.select(-2, 0), scale.select(-2, 0)
+
+
+def expert_arch(cfg: SACExpertConfig) -> dict:
+    """The ``make_option_actor_critic`` keywords of the exported expert (stored in the file)."""
+    return {"num_cells": tuple(cfg.num_cells), "normalize_observations": False, "distribution": "tanh_normal",
+            "state_dependent_scale": True}
+
+
+def make_sac_actor(actor: OptionActor, action_spec) -> ProbabilisticActor:
+    """TorchRL's SAC actor on top of ``actor``'s intra-option policy (one option): same parameters, and a
+    ``TanhNormal`` on the policy's action bounds, i.e. the distribution the option actor samples from."""
+    intra = actor.intra_option_policy
+    if actor.num_options != 1 or getattr(intra, "distribution", None) != "tanh_normal":
+        raise ValueError("The SAC actor wraps a one-option OptionActor with a tanh_normal intra-option policy; "
+                         "build it with make_option_actor_critic(env, 1, **expert_arch(cfg)).")
+    params = TensorDictModule(OptionZeroGaussian(intra), in_keys=list(actor.keys.observation_keys),
+                              out_keys=["loc", "scale"])
+    return ProbabilisticActor(params, in_keys=["loc", "scale"], spec=action_spec, distribution_class=TanhNormal,
+                              distribution_kwargs={"low": intra.low, "high": intra.high}, return_log_prob=False)
+
+
+def make_qvalue(obs_dim: int, act_dim: int, num_cells) -> ValueOperator:
+    """Q(s, a): a ReLU MLP on ``[observation, action]`` writing ``"state_action_value"``."""
+    net = MLP(in_features=obs_dim + act_dim, out_features=1, num_cells=list(num_cells), activation_class=nn.ReLU)
+    return ValueOperator(net, in_keys=["observation", "action"])
+
+
+def build_sac(env, cfg: SACExpertConfig):
+    """``(actor, loss, target_updater, optimizer)``: the expert's :class:`OptionActor`, TorchRL's ``SACLoss``
+    (v2: twin Q networks, no V network, auto-tuned α) on it, ``SoftUpdate`` and one Adam with three
+    parameter groups (actor, Q networks, log α). Draws the initial weights from torch's generator."""
+    actor, _ = make_option_actor_critic(env, 1, **expert_arch(cfg))
+    action_spec = env.action_spec_unbatched
+    act_dim = action_spec.shape[-1]
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    # two independently initialised Q networks (a single one would be copied with resampled weights)
+    qvalues = [make_qvalue(obs_dim, act_dim, cfg.q_num_cells) for _ in range(2)]
+    loss = SACLoss(make_sac_actor(actor, action_spec), qvalues, num_qvalue_nets=2, loss_function="l2",
+                   alpha_init=cfg.alpha_init, target_entropy=-float(act_dim))
+    loss.make_value_estimator(gamma=cfg.gamma)
+    updater = SoftUpdate(loss, tau=cfg.tau)
+    groups = [{"params": list(loss.actor_network_params.values(True, True)), "lr": cfg.actor_lr},
+              {"params": list(loss.qvalue_network_params.values(True, True)), "lr": cfg.q_lr},
+              {"params": [loss.log_alpha], "lr": cfg.alpha_lr}]
+    groups = [{**g, "params": [p for p in g["params"] if isinstance(p, nn.Parameter)]} for g in groups]
+    try:  # fused Adam: one kernel for all parameters (fastest measured on CPU); older builds lack it
+        optimizer = torch.optim.Adam(groups, fused=True)
+    except (RuntimeError, TypeError):
+        optimizer = torch.optim.Adam(groups, foreach=True)
+    return actor, loss, updater, optimizer
+
+
+def sac_update(loss: SACLoss, updater: SoftUpdate, optimizer: torch.optim.Optimizer, batch):
+    """One SAC gradient step on ``batch``; returns the loss tensordict (detached).
+
+    The three losses are summed for one backward pass: the actor loss sees detached Q parameters, the
+    Q targets are computed without gradient and the α loss uses the detached log-probabilities, so
+    each parameter group gets exactly its own loss's gradient."""
+    out = loss(batch)
+    (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+    optimizer.step()
+    optimizer.zero_grad(set_to_none=True)
+    updater.step()
+    return out.detach()
+
+
+def write_curve(path: Path, curve) -> None:
+    with atomic_file(path) as tmp:
+        tmp.write_text("frames,return_mean,return_std\n" + "".join(f"{int(f)},{m:.4f},{s:.4f}\n" for f, m, s in curve))
+
+
+# ----------------------------------------------------------------------------- training
+RESUME_FIELDS = ("env", "num_cells", "q_num_cells")  # a checkpoint resumes only a run that agrees on these
+
+
+def _plain(value):
+    return list(value) if isinstance(value, (tuple, list)) else value
+
+
+def main(argv=None) -> dict:
+    cfg = parse_config(SACExpertConfig, argv, presets=PRESETS)
+    torch.set_num_threads(cfg.threads)
+    run_dir = Path(cfg.run_dir or f"runs/expert-sac-{cfg.env}-s{cfg.seed}")
+    save_config(cfg, run_dir / "config.json")
+    env_params = {"max_episode_steps": cfg.max_episode_steps} if cfg.max_episode_steps else {}
+    env = make_training_env(cfg.env, 1, num_envs=cfg.num_envs, seed=cfg.seed, **env_params)
+    eval_env = make_training_env(cfg.env, 1, num_envs=min(cfg.eval_episodes, 10), **env_params)
+    seed_everything(cfg.seed)  # before the networks: their initial weights come from torch's generator
+    actor, loss, updater, optimizer = build_sac(env, cfg)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(min(cfg.buffer_size, cfg.total_frames)),
+                                    batch_size=cfg.batch_size)
+
+    # ---- resume
+    ckpt_path = run_dir / "checkpoints" / "latest.pt"
+    frames, updates, curve, history, run_id, resumed = 0, 0, [], [], None, False
+    if ckpt_path.is_file():
+        state = load_checkpoint(ckpt_path)
+        theirs = {k: _plain(state.get("config", {}).get(k)) for k in RESUME_FIELDS}
+        ours = {k: _plain(getattr(cfg, k)) for k in RESUME_FIELDS}
+        if state.get("kind") != "sac-expert" or theirs != ours:
+            raise CheckpointError(f"{ckpt_path} is not a checkpoint of this SAC run (it has {theirs}, this run "
+                                  f"{ours}); pass another --run-dir or delete the checkpoint to start afresh.")
+        loss.load_state_dict(state["loss"])
+        actor.load_state_dict(state["actor"])
+        optimizer.load_state_dict(state["optimizer"])
+        frames, updates, run_id = state["frames"], state["updates"], state["run_id"]
+        curve, history = [tuple(c) for c in state["curve"]], list(state["history"])
+        restore_rng_state(state["rng"])
+        if state.get("env_rng") is not None and cfg.num_envs == state["config"]["num_envs"]:
+            set_env_rng_state(env, state["env_rng"])
+        resumed = True
+        print(f"[sac] resumed from {ckpt_path} at {frames} frames ({updates} updates); the replay buffer refills "
+              f"for {cfg.learning_starts} frames with the current policy")
+    logger, run_id = make_logger(cfg.logger, run_dir, f"expert-sac-{cfg.env}", run_id=run_id, config=asdict(cfg))
+    rewrite_csv_logs(logger, history)  # drop rows a killed run logged after its checkpoint
+
+    def checkpoint() -> None:
+        save_checkpoint({"format": CHECKPOINT_FORMAT, "kind": "sac-expert", "config": asdict(cfg),
+                         "frames": frames, "updates": updates, "run_id": run_id, "curve": curve, "history": history,
+                         "actor": actor.state_dict(), "loss": loss.state_dict(), "optimizer": optimizer.state_dict(),
+                         "rng": capture_rng_state(), "env_rng": env_rng_state(env)}, ckpt_path)
+
+    def evaluate(num_episodes: int, eval_env) -> dict:
+        eval_env.set_seed(cfg.seed + EVAL_SEED_OFFSET)  # the same start states at every evaluation
+        return evaluate_policy(eval_env, actor, num_episodes, deterministic=True)
+
+    # ---- the SAC loop: act, store, learn (the env is stepped here, not by a torchrl Collector: with one
+    # transition per iteration that measured 1.4 ms/step against 1.9 ms for Collector(frames_per_batch=1))
+    train_start = frames + cfg.learning_starts  # the first update; before it the buffer fills
+    random_until = 0 if resumed else cfg.learning_starts  # a resumed run refills with its policy
+    due = 0.0  # gradient steps owed (utd may be fractional)
+    window = {"t": time.perf_counter(), "frames": frames, "returns": [], "losses": None, "n": 0}
+    start_time = time.perf_counter()
+    td = env.reset()
+    while frames < cfg.total_frames:
+        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+            if frames < random_until:
+                td.set("action", env.action_spec.rand())
+            else:
+                td = actor(td)
+        td, td_next = env.step_and_maybe_reset(td)
+        buffer.extend(td.select(*STORED_KEYS))
+        done = td.get(("next", "done")).reshape(-1)
+        if done.any():
+            window["returns"] += td.get(("next", "episode_reward")).reshape(-1)[done].tolist()
+        td = td_next
+        prev, frames = frames, frames + cfg.num_envs
+
+        if frames >= train_start:
+            due += cfg.num_envs * cfg.utd
+            while due >= 1.0:
+                out = sac_update(loss, updater, optimizer, buffer.sample())
+                updates += 1
+                due -= 1.0
+                window["losses"] = out if window["losses"] is None else window["losses"] + out
+                window["n"] += 1
+
+        if frames // cfg.log_every > prev // cfg.log_every or frames >= cfg.total_frames:
+            now = time.perf_counter()
+            sps = (frames - window["frames"]) / max(now - window["t"], 1e-9)
+            row = {"frames": frames, "train/steps_per_s": sps, "train/updates": updates}
+            if window["returns"]:
+                row["train/episode_return"] = sum(window["returns"]) / len(window["returns"])
+            if window["n"]:
+                row.update({f"train/{k}": float(v) / window["n"] for k, v in window["losses"].items()})
+            log_metrics(logger, row, step=frames)
+            history.append(row)
+            phase = "learning" if window["n"] else ("random" if frames <= random_until else "refill")
+            print(f"[sac] frames {frames:>9,d}  {phase:<8}  train return "
+                  f"{row.get('train/episode_return', math.nan):8.1f}  alpha {row.get('train/alpha', math.nan):.4f}  "
+                  f"{sps:6.1f} steps/s", flush=True)
+            window.update(t=now, frames=frames, returns=[], losses=None, n=0)
+
+        if cfg.eval_every and (frames // cfg.eval_every > prev // cfg.eval_every):
+            result = evaluate(cfg.eval_episodes, eval_env)
+            mean, std = float(result["returns"].mean()), float(result["returns"].std(unbiased=False))
+            curve.append((frames, mean, std))
+            row = {"frames": frames, "eval/return_mean": mean, "eval/return_std": std}
+            log_metrics(logger, row, step=frames)
+            history.append(row)
+            write_curve(run_dir / "curve.csv", curve)
+            elapsed = time.perf_counter() - start_time
+            print(f"[sac] frames {frames:>9,d}  eval return {mean:8.1f} ± {std:6.1f}  "
+                  f"({elapsed / 60:.1f} min this session)", flush=True)
+            window["t"] = time.perf_counter()  # evaluation time is not training speed
+
+        if frames // cfg.checkpoint_every > prev // cfg.checkpoint_every or frames >= cfg.total_frames:
+            checkpoint()
+
+    # ---- final evaluation and export
+    write_curve(run_dir / "curve.csv", curve)
+    final_env = make_training_env(cfg.env, 1, num_envs=min(cfg.final_episodes, 10), **env_params)
+    final = evaluate(cfg.final_episodes, final_env)
+    result = {
+        "env": cfg.env, "seed": cfg.seed, "frames": frames, "algorithm": "sac",
+        "final_return_mean": float(final["returns"].mean()), "final_return_std": float(final["returns"].std(unbiased=False)),
+        "episodes": cfg.final_episodes, "final_length_mean": float(final["lengths"].float().mean()),
+        "updates": updates, "command": "python " + " ".join(shlex.quote(a) for a in sys.argv),
+        "commit": git_commit(),
+        # the periodic deterministic evaluations: (frames, mean return), bundled with the expert
+        "curve": [(float(f), m) for f, m, _ in curve],
+    }
+    if cfg.max_episode_steps:
+        result["max_episode_steps"] = cfg.max_episode_steps
+    with atomic_file(run_dir / "results.json") as tmp:
+        tmp.write_text(json.dumps(result, indent=2))
+    print(json.dumps(result, indent=2))
+    if cfg.export:
+        save_expert(cfg.export, actor, env_name=cfg.env, arch=expert_arch(cfg), metadata=result)
+        print(f"expert written to {cfg.export}")
+    return result
+
+
+if __name__ == "__main__":
+    main()

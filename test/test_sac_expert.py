@@ -1,0 +1,171 @@
+"""recipes/train_expert_sac.py: the SAC actor is the exported OptionActor (same distribution, same parameters),
+one update trains what it should, a toy run exports a loadable expert and resumes from its checkpoint, and
+bad settings fail with messages that name the fix."""
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+from helpers import load_recipe
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from torchrl_oirl.experts import load_expert
+from torchrl_oirl.runs import make_training_env
+from torchrl_oirl.trainers import CheckpointError, evaluate_policy
+from torchrl_oirl.trainers.on_policy import EVAL_SEED_OFFSET
+
+sac = load_recipe("train_expert_sac")
+
+ENV = "HalfCheetah"  # the smallest continuous env (17-dim observations, 6-dim actions)
+HORIZON = 100  # episodes cut from 1000 steps to keep the runs short
+TOY = ["--env", ENV, "--learning-starts", "200", "--batch-size", "32", "--eval-every", "300", "--eval-episodes", "2",
+       "--final-episodes", "2", "--buffer-size", "1000", "--max-episode-steps", str(HORIZON), "--log-every", "100",
+       "--checkpoint-every", "300", "--num-cells", "32", "32", "--q-num-cells", "32", "32", "--seed", "1"]
+
+
+def _small_config(**kw) -> "sac.SACExpertConfig":
+    return sac.SACExpertConfig(env=ENV, num_cells=(32, 32), q_num_cells=(32, 32), **kw)
+
+
+# ---------------------------------------------------------------- the SAC actor is the option actor
+def test_torchrl_tanh_normal_agrees_with_the_option_policy():
+    env = make_training_env(ENV, 1, num_envs=8, seed=0)
+    actor, loss, _, _ = sac.build_sac(env, _small_config())
+    sac_actor = sac.make_sac_actor(actor, env.action_spec_unbatched)
+    # the SAC actor holds the option actor's parameters, not copies
+    assert {id(p) for p in actor.intra_option_policy.parameters()} == {id(p) for p in sac_actor.parameters()}
+    assert {id(p) for p in actor.intra_option_policy.parameters()} <= {
+        id(p) for p in loss.actor_network_params.values(True, True)}
+    for p in actor.intra_option_policy.parameters():  # off the init: larger locs and scales
+        p.data.normal_(0, 0.3)
+    td = env.reset()
+    td["observation"] = td["observation"] + torch.randn_like(td["observation"])
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        a_option = actor(td.clone())["action"]
+        a_sac = sac_actor(td.clone())["action"]
+    torch.testing.assert_close(a_sac, a_option, atol=1e-6, rtol=0)
+    loc, scale = actor.intra_option_policy.params(td["observation"])
+    out = sac_actor(td.clone())
+    torch.testing.assert_close(out["loc"], loc[..., 0, :], atol=0, rtol=0)
+    torch.testing.assert_close(out["scale"], scale[..., 0, :], atol=0, rtol=0)
+    with set_exploration_type(ExplorationType.RANDOM):
+        sampled = actor(td.clone())  # the option actor's own sample and log-prob
+        dist = sac_actor.get_dist(td.clone())
+        torch.testing.assert_close(dist.log_prob(sampled["action"]), sampled["action_log_prob"], atol=1e-4, rtol=1e-5)
+        a, _ = dist.rsample_and_log_prob()  # and the other way round: TorchRL's sample scored by the policy
+        option = torch.zeros(a.shape[:-1], dtype=torch.long)
+        torch.testing.assert_close(actor.intra_option_policy.log_prob((loc, scale), option, a), dist.log_prob(a),
+                                   atol=1e-4, rtol=1e-5)
+
+
+# ---------------------------------------------------------------- one update
+def test_one_update_trains_actor_q_and_alpha_and_polyak_averages_the_target():
+    env = make_training_env(ENV, 1, num_envs=4, seed=0, max_episode_steps=16)
+    cfg = _small_config(tau=0.05)
+    actor, loss, updater, optimizer = sac.build_sac(env, cfg)
+    batch = env.rollout(16, break_when_any_done=False).reshape(-1).select(*sac.STORED_KEYS)  # random actions
+    intra = {k: v.clone() for k, v in actor.intra_option_policy.named_parameters()}
+    selector = {k: v.clone() for k, v in actor.selector.named_parameters()}
+    q = loss.qvalue_network_params.detach().clone()
+    target = loss.target_qvalue_network_params.detach().clone()
+    log_alpha = loss.log_alpha.detach().clone()
+    assert q.shape == (2,) and not torch.equal(q.flatten_keys()["module.0.weight"][0],
+                                               q.flatten_keys()["module.0.weight"][1])  # two distinct Q nets
+    out = sac.sac_update(loss, updater, optimizer, batch)
+    assert set(out.keys()) >= {"loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"}
+    for k, p in actor.intra_option_policy.named_parameters():
+        assert not torch.equal(p, intra[k]), f"actor parameter {k} was not updated"
+    for k, p in actor.selector.named_parameters():  # one option: π_Ω is not part of SAC
+        assert torch.equal(p, selector[k]), k
+    q_new = loss.qvalue_network_params.detach()
+    for k, v in q_new.items(True, True):
+        assert not torch.equal(v, q.get(k)), f"Q parameter {k} was not updated"
+    # the target moved only by Polyak averaging towards the updated Q networks
+    expected = target.apply(lambda t, s: (1 - cfg.tau) * t + cfg.tau * s, q_new)
+    for k, v in loss.target_qvalue_network_params.items(True, True):
+        torch.testing.assert_close(v.detach(), expected.get(k), atol=1e-6, rtol=1e-5)
+        assert not torch.equal(v.detach(), target.get(k))
+    assert not torch.equal(loss.log_alpha.detach(), log_alpha)
+
+
+# ---------------------------------------------------------------- a toy run: export, load, resume
+@pytest.fixture(scope="module")
+def toy_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("sac") / "run"
+    export = run_dir / "HalfCheetah-sac.pt"
+    result = sac.main([*TOY, "--total-frames", "600", "--run-dir", str(run_dir), "--export", str(export),
+                       "--logger", "csv"])
+    return run_dir, export, result, json.loads((run_dir / "results.json").read_text())
+
+
+def test_toy_run_exports_a_loadable_expert(toy_run):
+    run_dir, export, result, saved = toy_run
+    assert saved == json.loads(json.dumps(result))
+    assert result["algorithm"] == "sac" and result["frames"] == 600 and result["episodes"] == 2
+    assert [f for f, _ in result["curve"]] == [300.0, 600.0]
+    assert result["updates"] == 600 - 200 + 1  # one per env step from the learning_starts-th on
+    assert (run_dir / "curve.csv").read_text().splitlines()[0] == "frames,return_mean,return_std"
+    assert (run_dir / "checkpoints" / "latest.pt").is_file()
+    assert (run_dir / "expert-sac-HalfCheetah" / "scalars" / "eval" / "return_mean.csv").is_file()
+    # the expert file rebuilds the trained actor: same episodes as the recipe's final evaluation
+    env = make_training_env(ENV, 1, num_envs=2, max_episode_steps=HORIZON)
+    expert, meta = load_expert(export, env, env_name=ENV)
+    assert meta["algorithm"] == "sac" and meta["commit"] and meta["command"].startswith("python ")
+    assert expert.intra_option_policy.module.state_dependent_scale
+    env.set_seed(1 + EVAL_SEED_OFFSET)
+    returns = evaluate_policy(env, expert, 2, deterministic=True)["returns"]
+    assert returns.shape == (2,)
+    assert float(returns.mean()) == pytest.approx(result["final_return_mean"], abs=1e-4)
+
+
+def test_rerun_resumes_from_the_checkpoint(toy_run):
+    run_dir, _, first, _ = toy_run
+    second = sac.main([*TOY, "--total-frames", "900", "--run-dir", str(run_dir), "--logger", "csv"])
+    assert second["frames"] == 900
+    assert second["curve"][:2] == first["curve"] and [f for f, _ in second["curve"]] == [300.0, 600.0, 900.0]
+    # continued: the refill phase (learning_starts frames, no updates), then one update per step
+    assert second["updates"] == first["updates"] + (900 - 600 - 200 + 1)
+    rows = (run_dir / "expert-sac-HalfCheetah" / "scalars" / "eval" / "return_mean.csv").read_text().splitlines()
+    assert len(rows) == 3  # each evaluation logged once
+    # the same command again: nothing left to train, straight to the final evaluation
+    third = sac.main([*TOY, "--total-frames", "900", "--run-dir", str(run_dir), "--logger", "none"])
+    assert third["frames"] == 900 and third["updates"] == second["updates"]
+    assert third["final_return_mean"] == pytest.approx(second["final_return_mean"], abs=1e-5)
+    # a checkpoint of another architecture is refused, not silently mixed
+    with pytest.raises(CheckpointError, match="not a checkpoint of this SAC run"):
+        sac.main([*TOY, "--total-frames", "1200", "--run-dir", str(run_dir), "--num-cells", "16", "16",
+                  "--logger", "none"])
+
+
+# ---------------------------------------------------------------- bad inputs
+@pytest.mark.parametrize("kw, message", [
+    ({"batch_size": 0}, r"batch_size must be >= 1, got 0; pass --batch-size 1"),
+    ({"utd": 0.0}, r"utd \(gradient steps per env step\) must be > 0, got 0.0; pass e.g. --utd 1"),
+    ({"utd": -1.0}, r"utd .* must be > 0"),
+    ({"learning_starts": -1}, r"learning_starts must be >= 0, got -1; pass --learning-starts 0"),
+    ({"tau": 0.0}, r"tau must be in \(0, 1\]"),
+    ({"num_cells": ()}, r"num_cells and q_num_cells must be non-empty"),
+    ({"env": "Antt"}, r"Unknown environment 'Antt': did you mean 'Ant'\?"),
+    ({"env": "GridWorld"}, r"SAC needs a continuous action space; use recipes/train_expert.py \(PPO\)"),
+    ({"env": "LavaCrossing-M"}, r"'LavaCrossing-M' has a discrete action space"),
+])
+def test_bad_settings_name_the_field_and_the_fix(kw, message):
+    cfg = sac.SACExpertConfig(**kw)
+    with pytest.raises(ValueError, match=message):
+        cfg.validate()
+
+
+def test_bad_settings_on_the_command_line_are_usage_errors(capsys):
+    with pytest.raises(SystemExit) as err:
+        sac.main(["--env", "GridWorld"])
+    assert err.value.code == 2
+    assert "SAC needs a continuous action space; use recipes/train_expert.py (PPO)" in capsys.readouterr().err
+
+
+def test_presets_parse():
+    smoke = sac.parse_config(sac.SACExpertConfig, ["--preset", "smoke"], presets=sac.PRESETS, quiet=True)
+    assert smoke.total_frames < 10_000 and smoke.max_episode_steps > 0
+    paper = sac.parse_config(sac.SACExpertConfig, ["--preset", "paper"], presets=sac.PRESETS, quiet=True)
+    assert (paper.total_frames, paper.batch_size, paper.gamma, paper.tau, paper.learning_starts) == (
+        1_000_000, 256, 0.99, 0.005, 5000)

@@ -24,7 +24,8 @@ usage and the learning curve
 Each finished run is one JSON record under ``results/paper_tables/records/`` (committed); a line
 per run goes to ``results/MANIFEST``. ``--report`` writes ``results/RESULTS.md`` (each table in the
 paper's layout, mean ± std over seeds beside the paper's figures and as a fraction of ground
-truth), per-seed CSVs and marks every table partial until all its runs are in.
+truth), per-seed CSVs and marks every table partial until all its runs are in; the hand-written
+``results/paper_tables/discussion.md`` (where we match or miss the paper, and why) is appended to it.
 
     .venv/bin/python benchmarks/paper_tables.py --workers 2 --max-runs 6   # the next 6 pending runs
     .venv/bin/python benchmarks/paper_tables.py --report
@@ -262,6 +263,9 @@ def report(args) -> None:
         csv_path = args.records.parent / f"{table}_per_seed.csv"
         with open(csv_path, "w", newline="") as f:
             csv.writer(f).writerows([["table", "method", "target", "seed", "policy", metric], *per_seed])
+    discussion = args.records.parent / "discussion.md"  # hand-written: where we match or miss the paper, and why
+    if discussion.is_file():
+        lines += ["## Discussion", "", discussion.read_text().strip()]
     text = "\n".join(lines) + "\n"
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)

@@ -7,6 +7,16 @@ from pathlib import Path
 __all__ = ["plot_option_maps", "plot_option_paths"]
 
 
+def _panels(plt, n: int, width: float):
+    """A figure of ``n`` panels, at most 4 a row (the unused ones hidden); returns ``(fig, the n axes)``."""
+    cols = min(n, 4)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(width * cols, 3.4 * rows), squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.axis("off")
+    return fig, list(axes.flat[:n])
+
+
 def plot_option_maps(path: str | Path, option_maps: dict[str, dict], title: str) -> None:
     """One panel per entry: every visited cell coloured by the option used most there, its opacity the
     share of that option's steps in the cell (a cell used half by each option is faint); the number is the
@@ -22,12 +32,8 @@ def plot_option_maps(path: str | Path, option_maps: dict[str, dict], title: str)
     maps = {name: m for name, m in option_maps.items() if m}
     if not maps:
         return
-    cols = min(len(maps), 4)
-    rows = -(-len(maps) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.4 * rows), squeeze=False)
-    for ax in axes.flat[len(maps):]:
-        ax.axis("off")
-    for ax, (name, m) in zip(axes.flat, maps.items()):
+    fig, axes = _panels(plt, len(maps), width=3.2)
+    for ax, (name, m) in zip(axes, maps.items()):
         counts = np.asarray(m["cell_counts"], dtype=float)  # [K, H, W]
         k, height, width = counts.shape
         visits = counts.sum(0)
@@ -70,12 +76,8 @@ def plot_option_paths(path: str | Path, option_paths: dict[str, list[dict]], tit
         return
     k = 1 + max(max(ep["option"]) for eps in panels.values() for ep in eps if ep["option"])
     cmap = plt.get_cmap("tab10", max(k, 2))
-    cols = min(len(panels), 4)
-    rows = -(-len(panels) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.4 * rows), squeeze=False)
-    for ax in axes.flat[len(panels):]:
-        ax.axis("off")
-    for ax, (name, episodes) in zip(axes.flat, panels.items()):
+    fig, axes = _panels(plt, len(panels), width=3.4)
+    for ax, (name, episodes) in zip(axes, panels.items()):
         switches = 0
         for ep in episodes:
             xy, opt = np.asarray(ep["xy"], dtype=float), np.asarray(ep["option"])

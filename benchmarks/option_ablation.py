@@ -24,7 +24,10 @@ Mechanisms (:class:`~torchrl_oirl.runs.option_settings.OptionSettings`), each on
   initial 0.5) and π_Ω held near uniform (entropy 1.0): options alive by construction — the question is
   whether the task survives it (the library's defaults since this ablation, ``OptionSettings()``);
 * ``slow_beta_high_entropy_mi``: the same with the diversity bonus, which gives π_Ω a reason to prefer an
-  option per state.
+  option per state;
+* ``slow_beta_high_entropy_low_beta``: the defaults with β starting at 0.05 instead of 0.5
+  (``initial_termination_prob``; at its step size it stays there): options that last ~20 steps, the
+  temporally extended actions that β ≈ 0.5 does not give.
 
 Phase 1 (``usage``) asks whether options stay in use at all: the collapse it looks for happens within
 the first ~10 iterations (measured on LavaCrossing-M: β of the active option 0.5 → 0.03 by 12k steps,

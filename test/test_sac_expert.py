@@ -169,3 +169,21 @@ def test_presets_parse():
     paper = sac.parse_config(sac.SACExpertConfig, ["--preset", "paper"], presets=sac.PRESETS, quiet=True)
     assert (paper.total_frames, paper.batch_size, paper.gamma, paper.tau, paper.learning_starts) == (
         1_000_000, 256, 0.99, 0.005, 5000)
+
+
+def test_a_sac_goal_policy_drives_the_waypoint_expert(tmp_path):
+    """A SAC-trained AntGoal policy (state-dependent scale) is a locomotion skill like a PPO one: saved in a
+    waypoint expert, it loads back and acts identically."""
+    from torchrl_oirl.experts.waypoint import WaypointExpert, WaypointPlanner, save_waypoint_expert
+
+    env = make_training_env("AntGoal", 1, num_envs=2, seed=0)
+    cfg = sac.SACExpertConfig(env="AntGoal", num_cells=(32, 32), q_num_cells=(32, 32))
+    actor, _, _, _ = sac.build_sac(env, cfg)
+    maze = make_training_env("AntMaze", 1, num_envs=2, seed=0)
+    planner = WaypointPlanner.for_env(maze)
+    path = save_waypoint_expert(tmp_path / "AntMaze.pt", actor, env_name="AntMaze", goal_env_name="AntGoal",
+                                arch=sac.expert_arch(cfg), planner=planner)
+    loaded, _ = load_expert(path, maze, env_name="AntMaze")
+    td = maze.reset()
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        torch.testing.assert_close(loaded(td.clone())["action"], WaypointExpert(planner, actor)(td.clone())["action"])

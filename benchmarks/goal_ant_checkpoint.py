@@ -1,0 +1,62 @@
+"""Success of a goal-reaching Ant training run at one of its checkpoints: on ``<body>AntGoal`` and, composed
+with the waypoint planner, on Ant-Maze / Ant-Push — to read a long ``recipes/train_goal_ant.py`` run's progress
+(its periodic evaluations log returns only) without stopping it.
+
+    .venv/bin/python benchmarks/goal_ant_checkpoint.py runs/goal-Ant-s0/checkpoints/latest.pt \\
+        --healthy-reward 1.0 --tasks AntMaze --out results/goal_ant/checkpoint.json
+
+Deterministic policy; ``--episodes`` independent episodes on each env (the evaluation of
+:func:`~torchrl_oirl.experts.waypoint.evaluate_success`); success on AntGoal = the one goal reached.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+from _common import command_line, git_head, set_threads
+
+from torchrl_oirl.experts.waypoint import WaypointExpert, WaypointPlanner, body_prefix, evaluate_success
+from torchrl_oirl.runs import build_policy, make_training_env
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("checkpoint", type=Path, help="an OnPolicyTrainer checkpoint of recipes/train_goal_ant.py")
+    p.add_argument("--body", default="Ant")
+    p.add_argument("--healthy-reward", type=float, default=0.05, help="the run's AntGoal healthy reward")
+    p.add_argument("--tasks", nargs="*", default=["AntMaze"], help="composed tasks to evaluate (AntMaze, AntPush)")
+    p.add_argument("--episodes", type=int, default=50)
+    p.add_argument("--task-episodes", type=int, default=20)
+    p.add_argument("--seed", type=int, default=123)
+    p.add_argument("--out", type=Path, default=None)
+    args = p.parse_args(argv)
+    set_threads(1)
+    state = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
+    goal_env = f"{body_prefix(args.body)}AntGoal"
+    env = make_training_env(goal_env, 1, num_envs=10, seed=args.seed, goals_per_episode=1,
+                            healthy_reward=args.healthy_reward)
+    actor, _, _ = build_policy(env, 1, goal_env)
+    actor.load_state_dict(state["actor"])
+    actor.eval()
+    res = evaluate_success(env, actor, args.episodes, deterministic=True)
+    out = {"checkpoint": str(args.checkpoint), "frames": state["frames"], "env": goal_env,
+           "success_rate": res["success_rate"], "length_mean": float(res["lengths"].float().mean()),
+           "episodes": args.episodes, "tasks": {}, "commit": git_head(), "command": command_line()}
+    for task in args.tasks:
+        name = f"{body_prefix(args.body)}{task}"
+        maze = make_training_env(name, 1, num_envs=10, seed=args.seed)
+        r = evaluate_success(maze, WaypointExpert(WaypointPlanner.for_env(maze), actor), args.task_episodes,
+                             deterministic=True)
+        out["tasks"][name] = {"success_rate": r["success_rate"], "length_mean": float(r["lengths"].float().mean()),
+                              "episodes": args.task_episodes}
+    print(json.dumps(out, indent=1))
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(out, indent=1))
+    return out
+
+
+if __name__ == "__main__":
+    main()

@@ -46,6 +46,7 @@ from run_plan import append_manifest, load_records, pending_runs, run_workers, w
 
 from torchrl_oirl.experts.waypoint import task_of
 from torchrl_oirl.runs.curves import learning_curve
+from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl
 from torchrl_oirl.runs.transfer import ground_truth_policy
 
@@ -299,7 +300,12 @@ def main(argv=None) -> None:
         pending = [r for r in pending_runs(plan(), args.records, run_key) if r["table"] in args.tables]
         pending = pending[: args.max_runs] if args.max_runs else pending
         print(f"{len(pending)} pending run(s) to do now; {args.workers} at a time", flush=True)
-        for source in sorted({r["source"] for r in pending if r["method"] != "ground truth"}):
+        sources = sorted({r["source"] for r in pending if r["method"] != "ground truth"})
+        try:  # every source needs its bundled expert (Ant-Maze / Ant-Push: a waypoint expert): say how to make one
+            resolve_experts(sources, ())
+        except MissingExpertError as err:
+            raise SystemExit(f"{err}\nOr leave that table out (--tables).") from None
+        for source in sources:
             expert_demonstrations(source, source, 50, 0)  # fill the demo cache before the workers share it
         run_workers(__file__, pending, run_key, workers=args.workers, log_dir=args.run_dir, cwd=ROOT,
                     extra_args=["--records", str(args.records), "--run-dir", str(args.run_dir)])

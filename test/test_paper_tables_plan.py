@@ -54,3 +54,11 @@ def test_backfill_leaves_records_without_a_checkpoint_alone(tmp_path, capsys):
     assert "no checkpoint under" in capsys.readouterr().out
     assert (records / f"{paper_tables.run_key(run)}.json").read_text() == body
     assert paper_tables.samples_policy(run) and not paper_tables.samples_policy({"table": "gait"})
+
+
+def test_a_table_without_its_expert_says_how_to_make_it(tmp_path, monkeypatch):
+    monkeypatch.setattr("torchrl_oirl.runs.experts.bundled_experts", lambda: [])
+    with pytest.raises(SystemExit, match=r"(?s)No expert for AntMaze.*train_goal_ant\.py.*--tables"):
+        paper_tables.main(["--tables", "hierarchical", "--records", str(tmp_path / "records"),
+                           "--run-dir", str(tmp_path / "runs"), "--out", str(tmp_path / "R.md")])
+    assert not (tmp_path / "runs").exists()

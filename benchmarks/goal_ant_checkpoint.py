@@ -1,4 +1,4 @@
-"""Success of a goal-reaching Ant training run at one of its checkpoints: on ``<body>AntGoal`` and, composed
+"""Success of a goal-reaching Ant training run (PPO or SAC) at one of its checkpoints: on ``<body>AntGoal`` and, composed
 with the waypoint planner, on Ant-Maze / Ant-Push — to read a long ``recipes/train_goal_ant.py`` run's progress
 (its periodic evaluations log returns only) without stopping it.
 
@@ -18,12 +18,14 @@ import torch
 from _common import command_line, git_head, set_threads
 
 from torchrl_oirl.experts.waypoint import WaypointExpert, WaypointPlanner, body_prefix, evaluate_success
+from torchrl_oirl.modules import make_option_actor_critic
 from torchrl_oirl.runs import build_policy, make_training_env
 
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("checkpoint", type=Path, help="an OnPolicyTrainer checkpoint of recipes/train_goal_ant.py")
+    p.add_argument("checkpoint", type=Path, help="a checkpoint of recipes/train_goal_ant.py (PPO) or of "
+                                                 "recipes/train_expert_sac.py --env AntGoal")
     p.add_argument("--body", default="Ant")
     p.add_argument("--healthy-reward", type=float, default=0.05, help="the run's AntGoal healthy reward")
     p.add_argument("--tasks", nargs="*", default=["AntMaze"], help="composed tasks to evaluate (AntMaze, AntPush)")
@@ -37,7 +39,12 @@ def main(argv=None) -> dict:
     goal_env = f"{body_prefix(args.body)}AntGoal"
     env = make_training_env(goal_env, 1, num_envs=10, seed=args.seed, goals_per_episode=1,
                             healthy_reward=args.healthy_reward)
-    actor, _, _ = build_policy(env, 1, goal_env)
+    if state.get("kind") == "sac-expert":  # recipes/train_expert_sac.py --env AntGoal: its expert architecture
+        actor, _ = make_option_actor_critic(env, 1, num_cells=tuple(state["config"]["num_cells"]),
+                                            normalize_observations=False, distribution="tanh_normal",
+                                            state_dependent_scale=True)
+    else:  # recipes/train_goal_ant.py (PPO)
+        actor, _, _ = build_policy(env, 1, goal_env)
     actor.load_state_dict(state["actor"])
     actor.eval()
     res = evaluate_success(env, actor, args.episodes, deterministic=True)

@@ -16,8 +16,8 @@ Tables (``../shared/paper/oirl.tex``):
   (``recipes/train_goal_ant.py``, 5M steps, one run per body covering both tasks).
 
 Every run trains with the recipes' own code (:func:`torchrl_oirl.runs.oirl.train_oirl`,
-:func:`torchrl_oirl.runs.transfer.train_ground_truth`) and evaluates the final deterministic
-policy on the source and the target(s) (:func:`torchrl_oirl.runs.oirl.evaluate_on`, N independent
+:func:`torchrl_oirl.runs.transfer.ground_truth_policy`, ``recipes/train_goal_ant.py``) and evaluates the final
+deterministic policy (on the deterministic MiniGrid mazes also the sampled one) on the source and the target(s) (:func:`torchrl_oirl.runs.oirl.evaluate_on`, N independent
 episodes), recording return, success (MiniGrid: return > 0; Ant-Maze / Ant-Push: the env's goal test), option
 usage and the learning curve
 (evaluation on the source every 10 iterations, which is where the budget's plateau is read).
@@ -182,10 +182,15 @@ def _mean_std(values: list[float]) -> str:
     return f"{statistics.fmean(values):.2f} ± {statistics.pstdev(values):.2f}" if len(values) > 1 else f"{values[0]:.2f}"
 
 
+def _metric_key(spec: dict) -> str:
+    """The entry of an evaluation cell that a table reports."""
+    return "success" if spec["metric"] == "success" else "return_mean"
+
+
 def _table_lines(rows: list[dict], spec: dict, targets: list[str], evals: str, per_seed: list, what: str) -> list[str]:
     """One table in the paper's layout (rows: methods, columns: targets) from ``rows[i][evals]``; appends the
     per-seed values to ``per_seed``."""
-    key = "success" if spec["metric"] == "success" else "return_mean"
+    key = _metric_key(spec)
     lines = ["| method | " + " | ".join(targets) + " |", "|---|" + "---|" * len(targets)]
     gt_means = {t: statistics.fmean(v) for t in targets if (v := [
         r[evals][t][key] for r in rows if r["method"] == "ground truth" and t in r[evals]])}
@@ -234,7 +239,7 @@ def report(args) -> None:
         runs = [r for r in plan() if r["table"] == table]
         finished = [r for r in runs if run_key(r) in done]
         metric = spec["metric"]
-        key = "success" if metric == "success" else "return_mean"
+        key = _metric_key(spec)
         targets = [t for ts in spec["tasks"].values() for t in ts]
         state = "complete" if len(finished) == len(runs) else f"PARTIAL: {len(finished)} of {len(runs)} runs"
         lines += [f"## {table} table ({metric} on the target, direct policy transfer) — {state}", "",

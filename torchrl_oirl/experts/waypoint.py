@@ -69,7 +69,7 @@ from torchrl_oirl.envs.locomotion import ANT_OBS_DIM
 from torchrl_oirl.envs.mujoco_base import MujocoBatchEnv, _state_offset
 from torchrl_oirl.trainers.evaluation import evaluate_policy
 
-__all__ = ["WaypointPlanner", "WaypointExpert", "pure_pursuit", "grid_route", "task_of", "body_prefix",
+__all__ = ["WaypointPlanner", "WaypointExpert", "pure_pursuit", "grid_route", "task_of", "maze_task", "body_prefix",
            "maze_observation_parts", "save_waypoint_expert", "load_waypoint_expert", "is_waypoint_expert", "evaluate_success",
            "success_fn", "MAZE_TORSO_XY", "MAZE_ANT", "PUSH_BLOCK_XY", "WAYPOINT_FORMAT", "TASKS"]
 
@@ -88,21 +88,34 @@ _DEFAULT_LOOKAHEAD_CELLS = {"AntMaze": 2.0 / 3.0, "AntPush": 3.0 / 8.0}
 _ENV_CLASSES = {"AntMaze": AntMazeEnv, "AntPush": AntPushEnv}
 
 
-def task_of(env_name: str) -> str:
-    """``"AntMaze"`` / ``"AntPush"`` of a registered maze name with any body (``"BigAntPush"`` → ``"AntPush"``).
+def maze_task(env_name: str) -> str | None:
+    """``"AntMaze"`` / ``"AntPush"`` of a maze name with any body (``"BigAntPush"`` → ``"AntPush"``), ``None`` for
+    any other env.
 
     Example:
-        >>> task_of("AmputatedAntMaze"), task_of("AntPush")
-        ('AntMaze', 'AntPush')
+        >>> maze_task("BigAntPush"), maze_task("Ant")
+        ('AntPush', None)
     """
     name = env_name
     for prefix in _BODY_PREFIXES:
         if name.startswith(prefix + "Ant"):
             name = name[len(prefix):]
-    if name not in TASKS:
+    return name if name in TASKS else None
+
+
+def task_of(env_name: str) -> str:
+    """``"AntMaze"`` / ``"AntPush"`` of a registered maze name with any body (``"BigAntPush"`` → ``"AntPush"``);
+    raises ``ValueError`` for any other env (:func:`maze_task` returns ``None`` instead).
+
+    Example:
+        >>> task_of("AmputatedAntMaze"), task_of("AntPush")
+        ('AntMaze', 'AntPush')
+    """
+    task = maze_task(env_name)
+    if task is None:
         raise ValueError(f"{env_name!r} is not an Ant-Maze / Ant-Push env: expected one of {list(TASKS)}, "
                          f"optionally prefixed with a body ({', '.join(_BODY_PREFIXES)}).")
-    return name
+    return task
 
 
 def body_prefix(body: str) -> str:

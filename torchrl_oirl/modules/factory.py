@@ -23,9 +23,17 @@ from torchrl_oirl.modules.option_heads import (
     TerminationHead,
 )
 
-__all__ = ["make_option_actor_critic", "ConvMLPEncoder", "observation_keys_for", "OPTION_SELECTIONS"]
+__all__ = ["make_option_actor_critic", "ConvMLPEncoder", "observation_keys_for", "OPTION_SELECTIONS",
+           "check_initial_termination_prob"]
 
 OPTION_SELECTIONS = ("softmax", "epsilon_greedy")
+
+
+def check_initial_termination_prob(p: float | None) -> float | None:
+    """``p`` if it is ``None`` or in (0, 1) (β's initial level, see :func:`make_option_actor_critic`); else ``ValueError``."""
+    if p is not None and not 0.0 < p < 1.0:
+        raise ValueError(f"initial_termination_prob must be in (0, 1) (or None), got {p!r}.")
+    return p
 
 
 class ConstantEncoder(nn.Module):
@@ -111,8 +119,7 @@ def make_option_actor_critic(
     check_num_options(num_options)
     if option_selection not in OPTION_SELECTIONS:
         raise ValueError(f"option_selection must be one of {OPTION_SELECTIONS}, got {option_selection!r}.")
-    if initial_termination_prob is not None and not 0.0 < initial_termination_prob < 1.0:
-        raise ValueError(f"initial_termination_prob must be in (0, 1) (or None), got {initial_termination_prob!r}.")
+    check_initial_termination_prob(initial_termination_prob)
     if keys is None:
         keys = OptionKeys(observation=observation_keys_for(env))
     obs_keys = list(keys.observation_keys)

@@ -15,11 +15,10 @@ class MissingExpertError(FileNotFoundError):
 def _training_command(env: str) -> str:
     """The command that writes ``experts/<env>.pt``: PPO on the env, or for Ant-Maze / Ant-Push the waypoint
     expert on a goal-reaching locomotion policy."""
-    from torchrl_oirl.experts.waypoint import task_of
+    from torchrl_oirl.experts.waypoint import maze_task
 
-    try:
-        task = task_of(env)
-    except ValueError:
+    task = maze_task(env)
+    if task is None:
         return f"python recipes/train_expert.py --env {env} --export experts/{env}.pt"
     body = env[: -len(task)] + "Ant"
     return (f"python recipes/train_goal_ant.py --body {body} --evaluate-composed {task} "

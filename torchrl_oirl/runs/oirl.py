@@ -11,6 +11,7 @@ from torchrl_oirl.envs import make_env
 from torchrl_oirl.envs.learned_reward import LearnedRewardTransform
 from torchrl_oirl.envs.option_carry import make_option_env
 from torchrl_oirl.experts import expert_path, load_expert
+from torchrl_oirl.experts.waypoint import maze_task, success_fn
 from torchrl_oirl.modules import ConvMLPEncoder, OptionAIRLDiscriminator, OptionPosterior
 from torchrl_oirl.objectives import OIRLLoss, PPOCLoss, RecursiveDiscriminatorLoss
 from torchrl_oirl.runs.option_settings import OptionSettings
@@ -151,8 +152,6 @@ def subtask_landmark(env_name: str) -> tuple[tuple[int, int], tuple[int, int]] |
 def _goal_test(env):
     """The env's own success test at a final ``sim_state`` (Ant-Maze / Ant-Push: the torso in the goal; AntGoal:
     every goal reached), else ``None``."""
-    from torchrl_oirl.experts.waypoint import success_fn
-
     try:
         return success_fn(env)
     except TypeError:  # no success definition (every env but AntGoal / AntMaze / AntPush)
@@ -174,7 +173,7 @@ def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: b
     env = make_training_env(env_name, actor.num_options, num_envs=min(episodes, 10), seed=seed)
     landmark = subtask_landmark(env_name) if actor.num_options > 1 else None
     judge = _goal_test(env)
-    ant_paths = actor.num_options > 1 and _is_ant_maze(env_name)
+    ant_paths = actor.num_options > 1 and maze_task(env_name) is not None
     trace_key = "sim_state" if landmark is not None else "observation" if ant_paths else None
     res = evaluate_policy(env, actor, episodes, deterministic=deterministic, return_options=True,
                           trace_key=trace_key, final_key="sim_state" if judge is not None else None)
@@ -203,16 +202,6 @@ def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: b
             {"xy": obs[::5, :2].tolist(), "option": trace[::5]}
             for obs, trace in zip(res["key_traces"][:OPTION_TRACES_KEPT], res["option_traces"])]
     return out
-
-
-def _is_ant_maze(env_name: str) -> bool:
-    from torchrl_oirl.experts.waypoint import task_of
-
-    try:
-        task_of(env_name)
-    except ValueError:
-        return False
-    return True
 
 
 def train_on_learned_reward(*, target_env: str, discriminator, option_selector, total_frames: int, seed: int,

@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
-from torchrl_oirl.modules.factory import OPTION_SELECTIONS
+from torchrl_oirl.modules.factory import OPTION_SELECTIONS, check_initial_termination_prob
 from torchrl_oirl.objectives.ppoc import DELIBERATION_COST_MODES, OPTION_LOSSES
 
 __all__ = ["OptionSettings", "PAPER_OPTIONS", "CLIPPED_OPTIONS", "option_settings_from"]
@@ -68,8 +68,7 @@ class OptionSettings:
                              f"{self.option_entropy_coeff}, {self.deliberation_cost} and {self.diversity_coeff}.")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}.")
-        if self.initial_termination_prob is not None and not 0.0 < self.initial_termination_prob < 1.0:
-            raise ValueError(f"initial_termination_prob must be in (0, 1) (or None), got {self.initial_termination_prob}.")
+        check_initial_termination_prob(self.initial_termination_prob)
         if self.termination_lr is not None and not self.termination_lr > 0:
             raise ValueError(f"termination_lr must be > 0 (or None for the policy's), got {self.termination_lr}.")
 

@@ -34,8 +34,11 @@ the first ~10 iterations (measured on LavaCrossing-M: β of the active option 0.
 one option at 100 % from then on), so 100k steps per run are enough. Phase 2 (``task``) asks whether
 they do so without losing the task, at a budget where AIRL solves the maze.
 
-The plan is ordered so that the most informative runs come first (seed 0 of every mechanism on the
-first maze, then the second maze, then more seeds, then K = 4 and Ant). Every finished run is one
+The plan screens, then confirms: every mechanism runs the usage phase on LavaCrossing-M (K=2, 3 seeds);
+only the ones that kept both options in use there — the slow-β family — go on to the task phase on both
+mazes (K=2 and K=4) and to Ant (K=4 and K=2, with the former defaults as the reference). The
+library's defaults on the mazes at K=2 and K=4 are also the maze table's oIRL rows
+(``benchmarks/paper_tables.py``, 5 seeds). Every finished run is one
 small JSON record under ``--records`` (committed: a later session on a fresh machine resumes where
 this one stopped); checkpoints of unfinished runs live under ``--run-dir`` (resumed on the same
 machine). ``--workers 2`` runs two at a time (one per core), each in its own process.
@@ -81,20 +84,28 @@ MECHANISMS: dict[str, OptionSettings] = {
     "slow_beta_high_entropy_low_beta": replace(CLIPPED_OPTIONS, termination_lr=1e-6, option_entropy_coeff=1.0,
                                                initial_termination_prob=0.05),
 }
-# (phase, env, K, frames), in the order they run: option usage on both mazes, then K = 4 and Ant, then the task
-TASKS = (("usage", "LavaCrossing-M", 2, 100_000), ("usage", "FlowerMaze-R", 2, 100_000),
-         ("usage", "LavaCrossing-M", 4, 100_000), ("usage", "Ant", 4, 200_000),
-         ("task", "LavaCrossing-M", 2, 500_000), ("task", "FlowerMaze-R", 2, 500_000))
+SLOW_BETA = ("slow_beta_high_entropy", "slow_beta_high_entropy_mi", "slow_beta_high_entropy_low_beta")
+# Screen, then confirm: every mechanism on the first maze's usage phase (the collapse shows within ~10
+# iterations), then only the mechanisms that kept both options in use there (the slow-β family) on the
+# other tasks, with the former defaults as the reference on Ant. (phase, env, K, frames, mechanisms), in
+# the order they run.
+TASKS = (("usage", "LavaCrossing-M", 2, 100_000, tuple(MECHANISMS)),
+         ("usage", "Ant", 4, 200_000, ("default", "slow_beta_high_entropy", "slow_beta_high_entropy_low_beta")),
+         ("task", "LavaCrossing-M", 2, 500_000, SLOW_BETA),
+         ("task", "FlowerMaze-R", 2, 500_000, SLOW_BETA),
+         ("usage", "Ant", 2, 200_000, ("slow_beta_high_entropy", "slow_beta_high_entropy_low_beta")),
+         ("task", "LavaCrossing-M", 4, 500_000, ("slow_beta_high_entropy", "slow_beta_high_entropy_mi")),
+         ("task", "FlowerMaze-R", 4, 500_000, ("slow_beta_high_entropy", "slow_beta_high_entropy_mi")))
 TARGETS = "success >= 0.9 on the source maze with both K=2 options each >= 15 % of steps and >= 1 switch per " \
           "episode; on Ant K=4, >= 2 options each >= 10 % of steps"
 
 
 def plan() -> list[dict]:
-    """Every run, most informative first."""
+    """Every run, most informative first: task by task, seed by seed."""
     runs = []
-    for phase, env, k, frames in TASKS:
+    for phase, env, k, frames, mechanisms in TASKS:
         for seed in (0, 1, 2):
-            for mech in MECHANISMS:
+            for mech in mechanisms:
                 runs.append({"phase": phase, "env": env, "K": k, "frames": frames, "mechanism": mech, "seed": seed})
     return runs
 
@@ -154,7 +165,9 @@ def run_pending(args) -> None:
 
 def report(args) -> dict:
     """Mean ± std over seeds per (env, K, mechanism), beside the targets; partial until the plan is done."""
-    records = load_records(args.records)
+    planned = {run_key(r) for r in plan()}
+    # records of runs the plan no longer holds (none today) are not in the table
+    records = [r for r in load_records(args.records) if run_key(r) in planned]
     groups: dict[tuple, list[dict]] = {}
     for r in records:
         groups.setdefault((r["env"], r["K"], r["frames"], r["mechanism"]), []).append(r)
@@ -177,7 +190,7 @@ def report(args) -> dict:
             "switches_near_boundary": statistics.fmean(near) if near else None,
             "uniform_near_boundary": statistics.fmean(p["uniform_fraction"] for p in prox) if prox else None,
         })
-    total = len(plan())
+    total = len(planned)
     result = {"partial": len(records) < total, "runs_done": len(records), "runs_planned": total,
               "targets": TARGETS, "rows": rows, "command": command_line(), "commit": git_head()}
     lines = ["| env | K | steps | mechanism | seeds | return | success | min option share | options ≥10 % | "

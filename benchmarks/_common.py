@@ -160,10 +160,12 @@ def build_ppoc_trainer(env_name: str, num_options: int, *, num_envs: int, frames
 def build_oirl_trainer(env_name: str, num_options: int, depth: int, *, num_envs: int, frames_per_batch: int = 2048,
                        epochs: int = 10, minibatch_size: int | None = None, seed: int = 0, run_dir: str | Path,
                        lookahead_samples: int | None = None, disc_steps: int = 1, demo_frames: int = 2048,
-                       total_frames: int = 10**9) -> tuple[OnPolicyTrainer, dict[str, Any]]:
+                       total_frames: int = 10**9,
+                       lookahead_sim_threads: int = 1) -> tuple[OnPolicyTrainer, dict[str, Any]]:
     """One oIRL run built by the package's own :func:`torchrl_oirl.runs.oirl.build_oirl` (what
     ``train_oirl`` trains), with the benchmark's fixed PPO settings and stand-in demonstrations
-    (:func:`stand_in_demos`, a rollout of the same initial policy)."""
+    (:func:`stand_in_demos`, a rollout of the same initial policy). ``lookahead_sim_threads`` > 1 steps the
+    lookahead's MuJoCo env on that many threads."""
     seed_everything(seed)  # build_oirl re-seeds: this policy is the one it builds
     env = make_training_env(env_name, num_options, num_envs=num_envs)
     initial_actor, _, _ = build_policy(env, num_options, env_name)
@@ -172,11 +174,14 @@ def build_oirl_trainer(env_name: str, num_options: int, depth: int, *, num_envs:
     run = build_oirl(env_name=env_name, demos=demos, num_options=num_options, depth=depth, total_frames=total_frames,
                      seed=seed, run_dir=run_dir, logger="none", lookahead_samples=lookahead_samples,
                      disc_steps=disc_steps, num_envs=num_envs, eval_every=0, progress=False,
+                     lookahead_env_fn=(lambda n: make_env(env_name, num_envs=n, sim_threads=lookahead_sim_threads))
+                     if lookahead_sim_threads != 1 else None,
                      config=_config(total_frames, frames_per_batch, epochs, minibatch_size, seed))
     trainer = run["trainer"]
     info = {"demonstrations": f"stand-in: {demos.shape[0]} transitions of a stochastic rollout of the "
                               "(untrained) policy itself, not a trained expert",
             "lookahead_samples": lookahead_samples, "disc_steps": disc_steps,
+            "lookahead_sim_threads": lookahead_sim_threads,
             "minibatch_size": trainer.minibatch_size}
     return trainer, info
 

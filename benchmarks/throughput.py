@@ -25,7 +25,9 @@ after one warm-up iteration:
   setting (``OIRLTrainingConfig.lookahead_samples``: 512 of the 2048 generated transitions
   expanded, an unbiased estimate of the recursive term; ``--lookahead-samples`` overrides it);
   ``oirl_k4_depth1_all_roots`` expands every generated transition (2 × 2048 env steps per
-  iteration with K > 1: both termination branches of every root).
+  iteration with K > 1: both termination branches of every root), 512 states per env call
+  (``EnvLookahead.max_rows``); ``oirl_k4_depth1_all_roots_sim2`` is the same with the lookahead's env
+  stepped on 2 simulator threads (``sim_threads=2``: both cores; not a like-for-like row).
 
 ``phase_s_per_iter`` (seconds per iteration): ``collect``, ``hooks`` (batch checks + batch hooks),
 ``advantage``, ``update`` (epochs + normaliser update), ``total`` for our rows (``_common.IterationTimer``
@@ -65,8 +67,9 @@ from _common import (ROOT, MACHINE_NOTE, command_line, git_head, machine_state, 
                      resolve_lookahead_samples, set_threads)
 
 ROWS = ("raw_env", "torchrl_ppo", "sb3_ppo", "sb3_ppo_1env", "imitation_airl", "ppoc_k1", "ppoc_k2", "ppoc_k4",
-        "oirl_k4_depth0", "oirl_k4_depth1", "oirl_k4_depth1_all_roots")
-PACKAGE_ROWS = ("ppoc_k1", "ppoc_k2", "ppoc_k4", "oirl_k4_depth0", "oirl_k4_depth1", "oirl_k4_depth1_all_roots")
+        "oirl_k4_depth0", "oirl_k4_depth1", "oirl_k4_depth1_all_roots", "oirl_k4_depth1_all_roots_sim2")
+PACKAGE_ROWS = ("ppoc_k1", "ppoc_k2", "ppoc_k4", "oirl_k4_depth0", "oirl_k4_depth1", "oirl_k4_depth1_all_roots",
+                "oirl_k4_depth1_all_roots_sim2")
 GYM_IDS = {"Ant": "Ant-v5", "HalfCheetah": "HalfCheetah-v5", "Walker2d": "Walker2d-v5",
            "LavaCrossing-M": "MiniGrid-LavaCrossingS9N1-v0"}
 # rows that run in another interpreter (their own venv): name -> (script under benchmarks/, envs it supports)
@@ -233,7 +236,7 @@ class HookPhaseProbe:
                 "lookahead_env": sum(c[2] for c in calls) / n}
 
 
-def row_oirl(args, depth: int, all_roots: bool = False) -> dict:
+def row_oirl(args, depth: int, all_roots: bool = False, lookahead_sim_threads: int = 1) -> dict:
     from _common import build_oirl_trainer, time_iterations
 
     samples = resolve_lookahead_samples(args.lookahead_samples)
@@ -241,7 +244,8 @@ def row_oirl(args, depth: int, all_roots: bool = False) -> dict:
         trainer, info = build_oirl_trainer(args.env, 4, depth, num_envs=args.num_envs,
                                            frames_per_batch=args.frames_per_batch, epochs=args.epochs,
                                            minibatch_size=args.minibatch_size, run_dir=tmp,
-                                           lookahead_samples=None if all_roots else samples)
+                                           lookahead_samples=None if all_roots else samples,
+                                           lookahead_sim_threads=lookahead_sim_threads)
         (hook,) = trainer.batch_hooks  # the DiscriminatorHook build_oirl_trainer wired
         probe = HookPhaseProbe(hook)
         trainer.batch_hooks[0] = probe
@@ -273,6 +277,8 @@ def run_row(args) -> dict:
         res = row_ppoc(args, int(name[len("ppoc_k"):]))
     elif name == "oirl_k4_depth1_all_roots":
         res = row_oirl(args, 1, all_roots=True)
+    elif name == "oirl_k4_depth1_all_roots_sim2":
+        res = row_oirl(args, 1, all_roots=True, lookahead_sim_threads=2)
     elif name.startswith("oirl_k4_depth"):
         res = row_oirl(args, int(name[len("oirl_k4_depth"):]))
     elif name in EXTERNAL_ROWS:
@@ -486,38 +492,61 @@ def main() -> None:
     print(f"wrote {args.out}")
 
 
-TARGETS = {"ppoc_k1_vs_sb3_ppo": 1.0, "oirl_k4_depth1_vs_sb3_ppo": 0.8, "depth1_over_depth0_time": 1.5}
+# issue 12's targets, each measured side by side in one run (same env, threads, envs per process)
+TARGETS = {"ppoc_k1_vs_sb3_ppo": 1.5, "oirl_k4_full_lookahead_vs_imitation_airl": 2.0,
+           "full_lookahead_depth1_over_depth0_time": 1.25, "full_lookahead_peak_rss_mb": 1024}
+
+
+def _per_round(rows: dict, num: str, den: str) -> list[float]:
+    """steps/s of ``num`` over ``den``, round by round (the same host speed within a round)."""
+    return [round(a / b, 3) for a, b in zip(rows[num]["rounds_steps_per_s"], rows[den]["rounds_steps_per_s"])]
 
 
 def targets_block(result: dict, recheck: dict | None = None) -> dict:
-    """The issue's three targets, computed from the rows of a result (and of a focused re-check)."""
+    """Issue 12's targets, computed from the rows of a result (and of a focused K=1 re-check): each a median
+    over rounds of per-round ratios, with its rounds."""
     rows = {r["name"]: r for r in result["rows"] if r.get("steps_per_s")}
     out: dict = {}
 
-    def ratio_entry(name, target):
-        if name not in rows or rows[name].get("ratio_vs_sb3_ppo") is None:
+    def ratio_entry(num, den, target, *, lower_is_better=False):
+        if num not in rows or den not in rows:
             return None
-        r = rows[name]
-        return {"target": f">= {target}", "measured": r["ratio_vs_sb3_ppo"],
-                "measured_cpu": r.get("cpu_ratio_vs_sb3_ppo"), "met": r["ratio_vs_sb3_ppo"] >= target}
-
-    out["ppoc_k1_vs_sb3_ppo"] = ratio_entry("ppoc_k1", TARGETS["ppoc_k1_vs_sb3_ppo"])
-    if recheck is not None and out["ppoc_k1_vs_sb3_ppo"] is not None:
-        rc = {r["name"]: r for r in recheck["rows"]}
-        if "ppoc_k1" in rc and rc["ppoc_k1"].get("ratio_vs_sb3_ppo") is not None:
-            out["ppoc_k1_vs_sb3_ppo"]["recheck"] = {
-                "measured": rc["ppoc_k1"]["ratio_vs_sb3_ppo"], "commit": recheck.get("commit"),
-                "per_round": [round(a / b, 3) for a, b in zip(rc["ppoc_k1"]["rounds_steps_per_s"],
-                                                              rc["sb3_ppo"]["rounds_steps_per_s"])]}
-    out["oirl_k4_depth1_vs_sb3_ppo"] = ratio_entry("oirl_k4_depth1", TARGETS["oirl_k4_depth1_vs_sb3_ppo"])
-    if "oirl_k4_depth0" in rows and "oirl_k4_depth1" in rows:
-        # time per iteration is 1 / steps-per-second; compare within each round (same host speed)
-        per_round = [round(a / b, 3) for a, b in zip(rows["oirl_k4_depth0"]["rounds_steps_per_s"],
-                                                     rows["oirl_k4_depth1"]["rounds_steps_per_s"])]
+        per_round = _per_round(rows, num, den)
+        if lower_is_better:  # a time ratio: iteration time is 1 / steps-per-second
+            per_round = [round(1 / r, 3) for r in per_round]
         med = statistics.median(per_round)
-        out["depth1_over_depth0_time"] = {"target": f"<= {TARGETS['depth1_over_depth0_time']}",
-                                          "per_round": per_round, "measured": med,
-                                          "met": med <= TARGETS["depth1_over_depth0_time"]}
+        return {"target": f"{'<=' if lower_is_better else '>='} {target}", "measured": med, "per_round": per_round,
+                "met": med <= target if lower_is_better else med >= target}
+
+    out["ppoc_k1_vs_sb3_ppo"] = ratio_entry("ppoc_k1", "sb3_ppo", TARGETS["ppoc_k1_vs_sb3_ppo"])
+    if recheck is not None and out["ppoc_k1_vs_sb3_ppo"] is not None:
+        rc = {r["name"]: r for r in recheck["rows"] if r.get("steps_per_s")}
+        if "ppoc_k1" in rc and "sb3_ppo" in rc:
+            per_round = _per_round(rc, "ppoc_k1", "sb3_ppo")
+            out["ppoc_k1_vs_sb3_ppo"]["recheck"] = {"measured": statistics.median(per_round),
+                                                    "commit": recheck.get("commit"), "per_round": per_round}
+    out["oirl_k4_full_lookahead_vs_imitation_airl"] = ratio_entry(
+        "oirl_k4_depth1_all_roots", "imitation_airl", TARGETS["oirl_k4_full_lookahead_vs_imitation_airl"])
+    depth = ratio_entry("oirl_k4_depth1_all_roots", "oirl_k4_depth0", TARGETS["full_lookahead_depth1_over_depth0_time"],
+                        lower_is_better=True)
+    if depth is not None:
+        # the floor: the lookahead's env steps alone (restore + physics), added to the depth-0 iteration
+        d0, env_s = rows["oirl_k4_depth0"].get("s_per_iter"), rows["oirl_k4_depth1_all_roots"].get("lookahead_env_s_per_iter")
+        if d0 and env_s:
+            depth["floor_from_lookahead_env_steps"] = round((d0 + env_s) / d0, 3)
+    out["full_lookahead_depth1_over_depth0_time"] = depth
+    if "oirl_k4_depth1_all_roots" in rows:
+        rss = rows["oirl_k4_depth1_all_roots"]["peak_rss_mb"]
+        out["full_lookahead_peak_rss_mb"] = {
+            "target": f"<= {TARGETS['full_lookahead_peak_rss_mb']}", "measured": rss,
+            "met": rss <= TARGETS["full_lookahead_peak_rss_mb"],
+            "what": "peak RSS of the whole oirl_k4_depth1_all_roots process (training included), an upper bound "
+                    "on the lookahead's"}
+    for name, row in (("two_threads_full_lookahead_vs_imitation_airl", "oirl_k4_depth1_all_roots_sim2"),):
+        if row in rows and "imitation_airl" in rows:
+            out[name] = {"measured": statistics.median(_per_round(rows, row, "imitation_airl")),
+                         "per_round": _per_round(rows, row, "imitation_airl"),
+                         "note": "not a target: the lookahead's env on 2 simulator threads (both cores)"}
     return out
 
 

@@ -286,6 +286,24 @@ def test_lookahead_env_cache_is_bounded_and_results_unchanged():
         EnvLookahead(fn, ["observation"], max_cached_envs=0)
 
 
+def test_lookahead_steps_a_large_batch_in_chunks_of_max_rows():
+    env = GridWorldEnv(num_envs=23, seed=5)
+    td = env.reset()
+    td["action"] = torch.randint(0, 4, (23,))
+    stored = env.step(td)["next"].clone()
+    follow = torch.randint(0, 4, (23,))
+    whole = EnvLookahead(gridworld_fn(), ["observation"], pad_to=4)
+    chunked = EnvLookahead(gridworld_fn(), ["observation"], pad_to=4, max_rows=8)
+    a, b = whole.step(stored, follow), chunked.step(stored, follow)
+    assert b.batch_size == (23,) and chunked.steps_taken == 23
+    for key in ("observation", "sim_state", "step_count", "terminated"):
+        assert torch.equal(a[key], b[key]), key
+    # 8 + 8 + 7 rows: one env of 8 serves every chunk (7 is padded to it), none as large as the batch
+    assert sorted(chunked._envs) == [8] and sorted(whole._envs) == [24]
+    with pytest.raises(ValueError, match="max_rows"):
+        EnvLookahead(gridworld_fn(), ["observation"], max_rows=0)
+
+
 def test_bad_loss_config_and_inputs():
     actor = tabular_actor(2, torch.zeros(2, N_CELLS, 4))
     disc = OptionAIRLDiscriminator(N_CELLS, 2)

@@ -28,7 +28,10 @@ class EnvLookahead:
     ``state_keys`` (e.g. ``("sim_state", "step_count")``) are what the collector stored.
     Each lookahead level is one batched ``reset(set_state=True)`` + one batched ``step``, never
     a Python loop per sample (for the MuJoCo envs the step is one ``mujoco.batch`` call over all rows,
-    see ``MujocoBatchEnv``'s ``stepper``). Batches are padded (repeated rows, dropped afterwards) to an env
+    see ``MujocoBatchEnv``'s ``stepper``). A batch of more than ``max_rows`` states is stepped
+    ``max_rows`` at a time through one env of that size: a MuJoCo env holds ~0.5 MB per row (Ant), so
+    expanding a whole 2,048-transition batch at once would hold ~1 GB per cached env, and the physics
+    costs the same per row either way. Batches are padded (repeated rows, dropped afterwards) to an env
     already built when one is at most 1/8 larger, otherwise to a new env of the next multiple of
     ``pad_to``; the ``max_cached_envs`` most recently used envs are kept. So the few sizes a run
     needs (one per recursion level, varying a little with terminations) are built once — building
@@ -47,10 +50,13 @@ class EnvLookahead:
     """
 
     def __init__(self, env_fn: Callable[[int], EnvBase], observation_keys: Sequence[NestedKey], pad_to: int = 64,
-                 max_cached_envs: int = 4):
+                 max_cached_envs: int = 4, max_rows: int = 512):
         if pad_to < 1 or max_cached_envs < 1:
             raise ValueError(f"pad_to and max_cached_envs must be >= 1, got {pad_to} and {max_cached_envs}.")
+        if max_rows < 1:
+            raise ValueError(f"max_rows (states stepped per env call) must be >= 1, got {max_rows}.")
         self.env_fn = env_fn
+        self.max_rows = max_rows
         self.observation_keys = list(observation_keys)
         self.pad_to = pad_to
         self.max_cached_envs = max_cached_envs
@@ -102,6 +108,10 @@ class EnvLookahead:
         ``"next"`` tensordict — observations, state keys and ``"terminated"`` (the env's own
         terminated flag, whatever its key) — batch ``[n]``, on ``states``' device."""
         n = states.shape[0]
+        if n > self.max_rows:
+            chunks = [self.step(states[i:i + self.max_rows], action[i:i + self.max_rows])
+                      for i in range(0, n, self.max_rows)]
+            return torch.cat(chunks, 0)
         env = self._env(n)
         size = env.batch_size[0]
         idx = torch.arange(size, device=states.device) % n  # pad by repeating rows; dropped below

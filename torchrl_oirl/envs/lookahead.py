@@ -108,10 +108,14 @@ class EnvLookahead:
         ``"next"`` tensordict — observations, state keys and ``"terminated"`` (the env's own
         terminated flag, whatever its key) — batch ``[n]``, on ``states``' device."""
         n = states.shape[0]
-        if n > self.max_rows:
-            chunks = [self.step(states[i:i + self.max_rows], action[i:i + self.max_rows])
-                      for i in range(0, n, self.max_rows)]
-            return torch.cat(chunks, 0)
+        if n <= self.max_rows:
+            return self._step_rows(states, action)
+        return torch.cat([self._step_rows(states[i:i + self.max_rows], action[i:i + self.max_rows])
+                          for i in range(0, n, self.max_rows)], 0)
+
+    def _step_rows(self, states: TensorDictBase, action: torch.Tensor) -> TensorDictBase:
+        """:meth:`step` for at most ``max_rows`` states: one env call."""
+        n = states.shape[0]
         env = self._env(n)
         size = env.batch_size[0]
         idx = torch.arange(size, device=states.device) % n  # pad by repeating rows; dropped below

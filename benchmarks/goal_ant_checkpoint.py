@@ -39,10 +39,11 @@ def main(argv=None) -> dict:
     goal_env = f"{body_prefix(args.body)}AntGoal"
     env = make_training_env(goal_env, 1, num_envs=10, seed=args.seed, goals_per_episode=1,
                             healthy_reward=args.healthy_reward)
-    if state.get("kind") == "sac-expert":  # recipes/train_expert_sac.py --env AntGoal: its expert architecture
-        actor, _ = make_option_actor_critic(env, 1, num_cells=tuple(state["config"]["num_cells"]),
-                                            normalize_observations=False, distribution="tanh_normal",
-                                            state_dependent_scale=True)
+    if state.get("kind") == "sac-expert":  # recipes/train_expert_sac.py --env AntGoal: the arch it stored
+        if "arch" not in state:
+            raise SystemExit(f"{args.checkpoint} predates train_expert_sac.py's stored architecture ('arch'); "
+                             "resume the run once (the same command) so that its next checkpoint has it.")
+        actor, _ = make_option_actor_critic(env, 1, **state["arch"])
     else:  # recipes/train_goal_ant.py (PPO)
         actor, _, _ = build_policy(env, 1, goal_env)
     actor.load_state_dict(state["actor"])

@@ -18,8 +18,8 @@ use unchanged. SAC trains that very actor: the SAC policy (TorchRL's ``Probabili
 option actor itself (RANDOM exploration), i.e. by the policy that gets exported.
 
 Checkpoints: ``<run_dir>/checkpoints/latest.pt`` every ``--checkpoint-every`` frames and at the end
-(actor, Q networks and their targets, α, the optimiser, the frame count, the learning curve, the RNG
-states); rerunning the same command resumes from it, and a finished run goes straight to the final
+(actor and its ``make_option_actor_critic`` keywords, Q networks and their targets, α, the optimiser, the
+frame count, the learning curve, the RNG states); rerunning the same command resumes from it, and a finished run goes straight to the final
 evaluation. The replay buffer is *not* saved (1M Ant transitions are ~0.9 GB): after a resume the buffer
 refills for ``--learning-starts`` frames with the current policy (no updates meanwhile), so a resumed
 run is not bit-identical to an uninterrupted one.
@@ -262,6 +262,7 @@ def main(argv=None) -> dict:
 
     def checkpoint() -> None:
         save_checkpoint({"format": CHECKPOINT_FORMAT, "kind": "sac-expert", "config": asdict(cfg),
+                         "arch": expert_arch(cfg),  # what rebuilds the actor (benchmarks/goal_ant_checkpoint.py)
                          "frames": frames, "updates": updates, "run_id": run_id, "curve": curve, "history": history,
                          "actor": actor.state_dict(), "loss": loss.state_dict(), "optimizer": optimizer.state_dict(),
                          "rng": capture_rng_state(), "env_rng": env_rng_state(env)}, ckpt_path)

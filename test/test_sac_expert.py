@@ -11,6 +11,7 @@ from helpers import load_recipe
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_oirl.experts import load_expert
+from torchrl_oirl.modules import make_option_actor_critic
 from torchrl_oirl.runs import make_training_env
 from torchrl_oirl.trainers import CheckpointError, evaluate_policy
 from torchrl_oirl.trainers.on_policy import EVAL_SEED_OFFSET
@@ -132,6 +133,11 @@ def test_rerun_resumes_from_the_checkpoint(toy_run):
     third = sac.main([*TOY, "--total-frames", "900", "--run-dir", str(run_dir), "--logger", "none"])
     assert third["frames"] == 900 and third["updates"] == second["updates"]
     assert third["final_return_mean"] == pytest.approx(second["final_return_mean"], abs=1e-5)
+    # the checkpoint names the actor's architecture: what rebuilds it without the recipe's config
+    state = torch.load(run_dir / "checkpoints" / "latest.pt", map_location="cpu", weights_only=False)
+    env = make_training_env(ENV, 1, num_envs=1, max_episode_steps=HORIZON)
+    rebuilt, _ = make_option_actor_critic(env, 1, **state["arch"])
+    rebuilt.load_state_dict(state["actor"])
     # a checkpoint of another architecture is refused, not silently mixed
     with pytest.raises(CheckpointError, match="not a checkpoint of this SAC run"):
         sac.main([*TOY, "--total-frames", "1200", "--run-dir", str(run_dir), "--num-cells", "16", "16",

@@ -27,7 +27,13 @@ paper's layout, mean ± std over seeds beside the paper's figures and as a fract
 truth), per-seed CSVs and marks every table partial until all its runs are in; the hand-written
 ``results/paper_tables/discussion.md`` (where we match or miss the paper, and why) is appended to it.
 
+A run that a working stint cannot finish resumes on a fresh machine from the run cache
+(``results/run_cache/paper_tables/<run>/checkpoints/latest.pt``, committed; ~1–3 MB per run): at the end of
+a stint ``--stash`` copies the last checkpoint of every unfinished run there (and drops those of runs
+that have finished); the next invocation copies them back before it starts the runs.
+
     .venv/bin/python benchmarks/paper_tables.py --workers 2 --max-runs 6   # the next 6 pending runs
+    .venv/bin/python benchmarks/paper_tables.py --stash                    # end of a stint: then commit
     .venv/bin/python benchmarks/paper_tables.py --report
 """
 from __future__ import annotations
@@ -42,7 +48,8 @@ import time
 from pathlib import Path
 
 from _common import ROOT, command_line, git_head, set_threads
-from run_plan import append_manifest, load_records, pending_runs, run_workers, write_json_atomic
+from run_plan import (append_manifest, load_records, pending_runs, restore_checkpoints, run_workers, stash_checkpoints,
+                      write_json_atomic)
 
 from torchrl_oirl.experts.waypoint import task_of
 from torchrl_oirl.runs.curves import learning_curve
@@ -282,6 +289,11 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--records", type=Path, default=ROOT / "results" / "paper_tables" / "records")
     p.add_argument("--run-dir", type=Path, default=ROOT / "runs" / "paper_tables")
+    p.add_argument("--run-cache", type=Path, default=ROOT / "results" / "run_cache" / "paper_tables",
+                   help="committed checkpoints of unfinished runs: restored into --run-dir before runs start")
+    p.add_argument("--stash", action="store_true", help=(
+        "only copy the checkpoint of every unfinished run under --run-dir into --run-cache (and drop those of "
+        "finished runs), to commit at the end of a working stint"))
     p.add_argument("--out", type=Path, default=ROOT / "results" / "RESULTS.md")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--max-runs", type=int, default=0, help="at most this many pending runs now (0: all)")
@@ -301,6 +313,10 @@ def main(argv=None) -> None:
         set_threads(1)
         train_one(json.loads(args.one), args.records, args.run_dir)
         return
+    if args.stash:
+        stashed = stash_checkpoints(plan(), args.records, run_key, args.run_dir, args.run_cache)
+        print(f"stashed {len(stashed)} unfinished run(s) into {args.run_cache}: {', '.join(stashed) or '-'}")
+        return
     if not args.report:
         pending = [r for r in pending_runs(plan(), args.records, run_key) if r["table"] in args.tables]
         pending = pending[: args.max_runs] if args.max_runs else pending
@@ -312,6 +328,9 @@ def main(argv=None) -> None:
             raise SystemExit(f"{err}\nOr leave that table out (--tables).") from None
         for source in sources:
             expert_demonstrations(source, source, 50, 0)  # fill the demo cache before the workers share it
+        restored = restore_checkpoints(pending, run_key, args.run_dir, args.run_cache)
+        if restored:
+            print(f"resuming {len(restored)} run(s) from {args.run_cache}: {', '.join(restored)}", flush=True)
         run_workers(__file__, pending, run_key, workers=args.workers, log_dir=args.run_dir, cwd=ROOT,
                     extra_args=["--records", str(args.records), "--run-dir", str(args.run_dir)])
     report(args)

@@ -3,7 +3,9 @@
 Each run of a plan is a dict with a stable ``key``; a finished run is one small JSON record
 ``records/<key>.json`` (written atomically, committed to git), so a later invocation — on this
 machine or a fresh one — runs only what has no record yet. Unfinished runs resume from their own
-checkpoints under the run directory (same machine) or start over (fresh machine). Runs execute in
+checkpoints under the run directory (same machine), or on a fresh machine from the run cache: a
+committed directory holding the last checkpoint of each unfinished run (:func:`stash_checkpoints` at
+the end of a working stint, :func:`restore_checkpoints` before the next one starts). Runs execute in
 worker processes, ``workers`` at a time (one per core), each re-invoking the benchmark script with
 ``--one <run as JSON>``; a ``MANIFEST`` line per finished run records its command, commit, seed,
 wall time and status.
@@ -12,13 +14,17 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Callable, Sequence
 
-__all__ = ["write_json_atomic", "pending_runs", "run_workers", "append_manifest", "load_records"]
+__all__ = ["write_json_atomic", "pending_runs", "run_workers", "append_manifest", "load_records",
+           "stash_checkpoints", "restore_checkpoints"]
+
+CHECKPOINT = Path("checkpoints") / "latest.pt"  # a run's checkpoint, relative to its run directory
 
 
 def write_json_atomic(path: Path, obj) -> None:
@@ -36,6 +42,47 @@ def load_records(records: Path) -> list[dict]:
 def pending_runs(plan: Sequence[dict], records: Path, key: Callable[[dict], str]) -> list[dict]:
     """The runs of ``plan`` (in order) that have no record yet."""
     return [run for run in plan if not (records / f"{key(run)}.json").is_file()]
+
+
+def stash_checkpoints(plan: Sequence[dict], records: Path, key: Callable[[dict], str], run_dir: Path,
+                      cache: Path) -> list[str]:
+    """Copy the checkpoint of every unfinished run of ``plan`` (no record yet, a checkpoint under
+    ``run_dir/<key>``) into ``cache/<key>`` (atomically), and drop the cached checkpoints of runs that
+    have finished since. Returns the keys stashed."""
+    stashed = []
+    for run in plan:
+        k = key(run)
+        cached = cache / k / CHECKPOINT
+        if (records / f"{k}.json").is_file():
+            if cached.is_file():
+                cached.unlink()
+                for d in (cached.parent, cached.parent.parent):
+                    if d.is_dir() and not any(d.iterdir()):
+                        d.rmdir()
+            continue
+        src = run_dir / k / CHECKPOINT
+        if src.is_file():
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            tmp = cached.with_name(f".{cached.name}.{os.getpid()}.tmp")
+            shutil.copyfile(src, tmp)
+            os.replace(tmp, cached)
+            stashed.append(k)
+    return stashed
+
+
+def restore_checkpoints(runs: Sequence[dict], key: Callable[[dict], str], run_dir: Path, cache: Path) -> list[str]:
+    """For each of ``runs`` with no checkpoint under ``run_dir/<key>`` but one in ``cache/<key>``, copy the
+    cached one in, so that the run resumes from it. A checkpoint already under ``run_dir`` (this machine's,
+    at least as recent) is left alone. Returns the keys restored."""
+    restored = []
+    for run in runs:
+        k = key(run)
+        dst, cached = run_dir / k / CHECKPOINT, cache / k / CHECKPOINT
+        if cached.is_file() and not dst.is_file():
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(cached, dst)
+            restored.append(k)
+    return restored
 
 
 def append_manifest(manifest: Path, line: dict) -> None:

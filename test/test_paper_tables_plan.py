@@ -62,3 +62,30 @@ def test_a_table_without_its_expert_says_how_to_make_it(tmp_path, monkeypatch):
         paper_tables.main(["--tables", "hierarchical", "--records", str(tmp_path / "records"),
                            "--run-dir", str(tmp_path / "runs"), "--out", str(tmp_path / "R.md")])
     assert not (tmp_path / "runs").exists()
+
+
+def test_unfinished_runs_move_through_the_run_cache(tmp_path, capsys):
+    """--stash keeps the checkpoint of each unfinished run (not of finished ones) for a fresh machine, whose next
+    invocation restores it into its run directory before the run starts; its own checkpoints win."""
+    records, run_dir, cache, fresh = (tmp_path / d for d in ("records", "runs", "cache", "fresh"))
+    records.mkdir()
+    plan = paper_tables.plan()
+    unfinished, finished = plan[0], plan[1]
+    for run, payload in ((unfinished, b"unfinished"), (finished, b"finished")):
+        ckpt = run_dir / paper_tables.run_key(run) / "checkpoints" / "latest.pt"
+        ckpt.parent.mkdir(parents=True)
+        ckpt.write_bytes(payload)
+    (records / f"{paper_tables.run_key(finished)}.json").write_text("{}")
+    paper_tables.main(["--stash", "--records", str(records), "--run-dir", str(run_dir), "--run-cache", str(cache)])
+    assert f"stashed 1 unfinished run(s) into {cache}: {paper_tables.run_key(unfinished)}" in capsys.readouterr().out
+    assert sorted(p.relative_to(cache).as_posix() for p in cache.rglob("*.pt")) == [
+        f"{paper_tables.run_key(unfinished)}/checkpoints/latest.pt"]
+    from run_plan import restore_checkpoints
+
+    assert restore_checkpoints(plan[:2], paper_tables.run_key, fresh, cache) == [paper_tables.run_key(unfinished)]
+    assert (fresh / paper_tables.run_key(unfinished) / "checkpoints" / "latest.pt").read_bytes() == b"unfinished"
+    assert restore_checkpoints(plan[:2], paper_tables.run_key, run_dir, cache) == []  # this machine's is kept
+    # once the run has finished, the next stash drops its cached checkpoint
+    (records / f"{paper_tables.run_key(unfinished)}.json").write_text("{}")
+    paper_tables.main(["--stash", "--records", str(records), "--run-dir", str(run_dir), "--run-cache", str(cache)])
+    assert not list(cache.rglob("*.pt"))

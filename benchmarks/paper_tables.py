@@ -9,6 +9,9 @@ Tables (``../shared/paper/oirl.tex``):
   500 iterations of 2,048 steps, 100 evaluation episodes; ground truth = PPO 2M steps on each target
   (2 seeds). It needs a strong Ant expert (issue 14.1): the bundled one is weak, so these runs come
   after the maze table in the plan.
+* ``locomotion`` (the locomotion figure): imitation return per iteration on HalfCheetah and Walker2d (AIRL,
+  oIRL-2, oIRL-4, 3 seeds, 500 iterations of 2,048 steps; Ant's curves are the gait table's source runs), mean ±
+  std bands with the expert's return, ``results/paper_tables/locomotion.png``.
 * ``hierarchical`` (``complexResults``): Ant-Maze and Ant-Push with the normal Ant → the same tasks with
   BigAnt / Amputated Ant, success rate; the same rows, 3 seeds, 500 iterations, 100 evaluation episodes.
   Demonstrations: the bundled waypoint experts (``AntMaze`` / ``AntPush``, :mod:`torchrl_oirl.experts.waypoint`);
@@ -51,8 +54,9 @@ from _common import ROOT, command_line, git_head, set_threads
 from run_plan import (append_manifest, load_records, pending_runs, restore_checkpoints, run_workers, stash_checkpoints,
                       write_json_atomic)
 
+from torchrl_oirl.experts.store import expert_path
 from torchrl_oirl.experts.waypoint import task_of
-from torchrl_oirl.runs.curves import learning_curve
+from torchrl_oirl.runs.curves import learning_curve, mean_curve, plot_curve_panels
 from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl
 from torchrl_oirl.runs.transfer import ground_truth_policy
@@ -77,6 +81,11 @@ TABLES = {
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
                      "paper": {"BigAntMaze": (0.28, 0.62, 0.55, 0.96), "AmputatedAntMaze": (0.14, 0.29, 0.31, 0.98),
                                "BigAntPush": (0.02, 0.46, 0.55, 0.90), "AmputatedAntPush": (0.17, 0.34, 0.41, 0.86)}},
+    # the locomotion figure (imitation return per iteration, no transfer): HalfCheetah and Walker2d here, Ant's
+    # curves are the gait table's source runs
+    "locomotion": {"tasks": {"HalfCheetah": [], "Walker2d": []}, "seeds": (0, 1, 2), "gt_seeds": (),
+                   "frames": 1_024_000, "gt_frames": 0, "eval_episodes": 10, "metric": "return", "paper": {},
+                   "figure": {"HalfCheetah": "locomotion", "Walker2d": "locomotion", "Ant": "gait"}},
 }
 ROW_NAMES = ("AIRL", "oIRL-2", "oIRL-4", "ground truth")
 
@@ -234,6 +243,37 @@ def backfill_sampled(records: Path, run_dirs: list[Path]) -> None:
                                                  for env, e in record["evals_sampled"].items()))
 
 
+def _figure_section(table: str, spec: dict, records: list[dict], args, finished: int, planned: int) -> list[str]:
+    """The locomotion figure: per env, each method's evaluation return against steps (mean ± std over seeds)
+    with the expert's level, drawn to ``<records>/../<table>.png``; and the final returns as a table."""
+    state = "complete" if finished == planned else f"PARTIAL: {finished} of {planned} runs"
+    panels, refs, finals, per_seed = {}, {}, [], []
+    for env, source_table in spec["figure"].items():
+        rows = [r for r in records if r["table"] == source_table and r["source"] == env and r["method"] in METHODS]
+        panels[env] = {m: mean_curve([[{"frames": f, "r": v} for f, v in r["curve_eval_return"]]
+                                      for r in rows if r["method"] == m], "r") for m in METHODS}
+        # the bundled expert's own final evaluation (its .json), not a rollout: the report runs no policy
+        level = json.loads(expert_path(env).with_suffix(".json").read_text())["final_return_mean"]
+        refs[env] = {"expert": level}
+        finals.append(f"| {env} | " + " | ".join(
+            _mean_std([r["evals"][env]["return_mean"] for r in rows if r["method"] == m]) + f" (n={sum(r['method'] == m for r in rows)})"
+            for m in METHODS) + f" | {level:.1f} |")
+        per_seed += [[table, r["method"], env, r["seed"], "deterministic policy", r["evals"][env]["return_mean"]]
+                     for r in rows]
+    png = args.records.parent / f"{table}.png"
+    plot_curve_panels(png, panels, "return (deterministic evaluation)",
+                      f"Imitation return per iteration, mean ± std over seeds — {state}", refs)
+    with open(args.records.parent / f"{table}_per_seed.csv", "w", newline="") as f:
+        csv.writer(f).writerows([["table", "method", "env", "seed", "policy", "return"], *per_seed])
+    rel = png.relative_to(args.out.parent) if png.is_relative_to(args.out.parent) else png
+    return [f"## {table} figure (imitation return per iteration) — {state}", "",
+            f"Budget: {spec['frames']} steps per run, evaluated every 10 iterations ({spec['eval_episodes']} "
+            f"deterministic episodes); Ant: the gait table's source runs. ![{table}]({rel.as_posix()})", "",
+            "Final return on the training env (deterministic policy; the bundled expert's final evaluation "
+            "beside it):", "",
+            "| env | " + " | ".join(METHODS) + " | expert |", "|---|" + "---|" * (len(METHODS) + 1), *finals, ""]
+
+
 def report(args) -> None:
     """RESULTS.md: each table in the paper's layout (rows: methods, columns: targets), partial until complete."""
     records = load_records(args.records)
@@ -245,6 +285,9 @@ def report(args) -> None:
     for table, spec in TABLES.items():
         runs = [r for r in plan() if r["table"] == table]
         finished = [r for r in runs if run_key(r) in done]
+        if "figure" in spec:
+            lines += _figure_section(table, spec, records, args, len(finished), len(runs))
+            continue
         metric = spec["metric"]
         key = _metric_key(spec)
         targets = [t for ts in spec["tasks"].values() for t in ts]

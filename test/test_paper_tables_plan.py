@@ -89,3 +89,22 @@ def test_unfinished_runs_move_through_the_run_cache(tmp_path, capsys):
     (records / f"{paper_tables.run_key(unfinished)}.json").write_text("{}")
     paper_tables.main(["--stash", "--records", str(records), "--run-dir", str(run_dir), "--run-cache", str(cache)])
     assert not list(cache.rglob("*.pt"))
+
+
+def test_locomotion_figure_draws_each_methods_curve_with_the_experts_level(tmp_path):
+    records = tmp_path / "records"
+    records.mkdir()
+    runs = [r for r in paper_tables.plan() if r["table"] == "locomotion" and r["source"] == "HalfCheetah"
+            and r["method"] == "oIRL-2"][:2]
+    for i, run in enumerate(runs):
+        record = {**run, "evals": {"HalfCheetah": {"return_mean": 100.0 * (i + 1)}},
+                  "curve_eval_return": [[20480, 10.0 * i], [40960, 50.0 + i]]}
+        (records / f"{paper_tables.run_key(run)}.json").write_text(json.dumps(record))
+    out = tmp_path / "RESULTS.md"
+    paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
+    text = out.read_text()
+    assert "## locomotion figure (imitation return per iteration) — PARTIAL: 2 of 18 runs" in text
+    expert = json.loads((Path(paper_tables.ROOT) / "torchrl_oirl/experts/HalfCheetah.json").read_text())
+    assert f"| HalfCheetah | – (n=0) | 150.00 ± 50.00 (n=2) | – (n=0) | {expert['final_return_mean']:.1f} |" in text
+    assert (tmp_path / "locomotion.png").stat().st_size > 0
+    assert "oIRL-2,HalfCheetah,0,deterministic policy,100.0" in (tmp_path / "locomotion_per_seed.csv").read_text()

@@ -117,10 +117,10 @@ def resolve_lookahead_samples(value: int | None) -> int | None:
 
 
 def _config(total_frames: int, frames_per_batch: int, epochs: int, minibatch_size: int | None, seed: int,
-            lr: float = 3e-4) -> OnPolicyConfig:
+            lr: float = 3e-4, compile: bool = False) -> OnPolicyConfig:
     return OnPolicyConfig(total_frames=total_frames, frames_per_batch=frames_per_batch, epochs=epochs,
                           minibatch_size=minibatch_size, lr=lr, seed=seed, progress=False, eval_every=0,
-                          checkpoint_every=10**9)
+                          checkpoint_every=10**9, compile=compile)
 
 
 @torch.no_grad()
@@ -144,13 +144,14 @@ def build_ppoc_trainer(env_name: str, num_options: int, *, num_envs: int, frames
                        epochs: int = 10, minibatch_size: int | None = 64, seed: int = 0, run_dir: str | Path,
                        total_frames: int = 10**9, lr: float = 3e-4, eval_episodes: int = 10,
                        eval_every: int = 0, logger: str = "none",
-                       trainer_cls: type = OnPolicyTrainer) -> OnPolicyTrainer:
-    """PPOC (PPO when ``num_options == 1``) as ``recipes/train_expert.py`` builds it."""
+                       trainer_cls: type = OnPolicyTrainer, compile: bool = False) -> OnPolicyTrainer:
+    """PPOC (PPO when ``num_options == 1``) as ``recipes/train_expert.py`` builds it (``compile``:
+    :attr:`OnPolicyConfig.compile`)."""
     seed_everything(seed)
     env_fn = lambda: make_training_env(env_name, num_options, num_envs=num_envs)  # noqa: E731
     eval_fn = lambda: make_training_env(env_name, num_options, num_envs=min(eval_episodes, 10))  # noqa: E731
     actor, critic, _ = build_policy(env_fn(), num_options, env_name)
-    cfg = _config(total_frames, frames_per_batch, epochs, minibatch_size, seed, lr)
+    cfg = _config(total_frames, frames_per_batch, epochs, minibatch_size, seed, lr, compile)
     cfg.eval_every, cfg.eval_episodes = eval_every, eval_episodes
     return trainer_cls(env_fn=env_fn, eval_env_fn=eval_fn, actor=actor, critic=critic,
                        loss=PPOCLoss(actor, critic), config=cfg, run_dir=run_dir, logger=logger,
@@ -160,12 +161,12 @@ def build_ppoc_trainer(env_name: str, num_options: int, *, num_envs: int, frames
 def build_oirl_trainer(env_name: str, num_options: int, depth: int, *, num_envs: int, frames_per_batch: int = 2048,
                        epochs: int = 10, minibatch_size: int | None = None, seed: int = 0, run_dir: str | Path,
                        lookahead_samples: int | None = None, disc_steps: int = 1, demo_frames: int = 2048,
-                       total_frames: int = 10**9,
-                       lookahead_sim_threads: int = 1) -> tuple[OnPolicyTrainer, dict[str, Any]]:
+                       total_frames: int = 10**9, lookahead_sim_threads: int = 1,
+                       compile: bool = False) -> tuple[OnPolicyTrainer, dict[str, Any]]:
     """One oIRL run built by the package's own :func:`torchrl_oirl.runs.oirl.build_oirl` (what
     ``train_oirl`` trains), with the benchmark's fixed PPO settings and stand-in demonstrations
     (:func:`stand_in_demos`, a rollout of the same initial policy). ``lookahead_sim_threads`` > 1 steps the
-    lookahead's MuJoCo env on that many threads."""
+    lookahead's MuJoCo env on that many threads; ``compile``: :attr:`OnPolicyConfig.compile`."""
     seed_everything(seed)  # build_oirl re-seeds: this policy is the one it builds
     env = make_training_env(env_name, num_options, num_envs=num_envs)
     initial_actor, _, _ = build_policy(env, num_options, env_name)
@@ -176,12 +177,12 @@ def build_oirl_trainer(env_name: str, num_options: int, depth: int, *, num_envs:
                      disc_steps=disc_steps, num_envs=num_envs, eval_every=0, progress=False,
                      lookahead_env_fn=(lambda n: make_env(env_name, num_envs=n, sim_threads=lookahead_sim_threads))
                      if lookahead_sim_threads != 1 else None,
-                     config=_config(total_frames, frames_per_batch, epochs, minibatch_size, seed))
+                     config=_config(total_frames, frames_per_batch, epochs, minibatch_size, seed, compile=compile))
     trainer = run["trainer"]
     info = {"demonstrations": f"stand-in: {demos.shape[0]} transitions of a stochastic rollout of the "
                               "(untrained) policy itself, not a trained expert",
             "lookahead_samples": lookahead_samples, "disc_steps": disc_steps,
-            "lookahead_sim_threads": lookahead_sim_threads,
+            "lookahead_sim_threads": lookahead_sim_threads, "compile": compile,
             "minibatch_size": trainer.minibatch_size}
     return trainer, info
 

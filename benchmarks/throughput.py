@@ -27,7 +27,9 @@ after one warm-up iteration:
   ``oirl_k4_depth1_all_roots`` expands every generated transition (2 × 2048 env steps per
   iteration with K > 1: both termination branches of every root), 512 states per env call
   (``EnvLookahead.max_rows``); ``oirl_k4_depth1_all_roots_sim2`` is the same with the lookahead's env
-  stepped on 2 simulator threads (``sim_threads=2``: both cores; not a like-for-like row).
+  stepped on 2 simulator threads (``sim_threads=2``: both cores; not a like-for-like row);
+* ``*_compiled``: the row with ``OnPolicyConfig.compile=True`` (the update's minibatch steps through
+  ``torch.compile``; the compilation happens in the untimed warm-up iteration).
 
 ``phase_s_per_iter`` (seconds per iteration): ``collect``, ``hooks`` (batch checks + batch hooks),
 ``advantage``, ``update`` (epochs + normaliser update), ``total`` for our rows (``_common.IterationTimer``
@@ -67,9 +69,10 @@ from _common import (ROOT, MACHINE_NOTE, command_line, git_head, machine_state, 
                      resolve_lookahead_samples, set_threads)
 
 ROWS = ("raw_env", "torchrl_ppo", "sb3_ppo", "sb3_ppo_1env", "imitation_airl", "ppoc_k1", "ppoc_k2", "ppoc_k4",
-        "oirl_k4_depth0", "oirl_k4_depth1", "oirl_k4_depth1_all_roots", "oirl_k4_depth1_all_roots_sim2")
-PACKAGE_ROWS = ("ppoc_k1", "ppoc_k2", "ppoc_k4", "oirl_k4_depth0", "oirl_k4_depth1", "oirl_k4_depth1_all_roots",
-                "oirl_k4_depth1_all_roots_sim2")
+        "oirl_k4_depth0", "oirl_k4_depth1", "oirl_k4_depth1_all_roots", "oirl_k4_depth1_all_roots_sim2",
+        "ppoc_k1_compiled", "oirl_k4_depth0_compiled", "oirl_k4_depth1_all_roots_compiled")
+PACKAGE_ROWS = tuple(r for r in ROWS if r.startswith(("ppoc_", "oirl_")))
+COMPILED = "_compiled"  # row suffix: the same row with OnPolicyConfig.compile=True
 GYM_IDS = {"Ant": "Ant-v5", "HalfCheetah": "HalfCheetah-v5", "Walker2d": "Walker2d-v5",
            "LavaCrossing-M": "MiniGrid-LavaCrossingS9N1-v0"}
 # rows that run in another interpreter (their own venv): name -> (script under benchmarks/, envs it supports)
@@ -180,12 +183,13 @@ def row_sb3(args, n_envs: int) -> dict:
             "per_iter_s": [round(x, 4) for x in times], "gym_id": gym_id, "n_envs": n_envs}
 
 
-def row_ppoc(args, k: int) -> dict:
+def row_ppoc(args, k: int, compile: bool = False) -> dict:
     from _common import build_ppoc_trainer, time_iterations
 
     with tempfile.TemporaryDirectory() as tmp:
         trainer = build_ppoc_trainer(args.env, k, num_envs=args.num_envs, frames_per_batch=args.frames_per_batch,
-                                     epochs=args.epochs, minibatch_size=args.minibatch_size, run_dir=tmp)
+                                     epochs=args.epochs, minibatch_size=args.minibatch_size, run_dir=tmp,
+                                     compile=compile)
         return time_iterations(trainer, warmup=1, seconds=args.seconds)
 
 
@@ -236,7 +240,7 @@ class HookPhaseProbe:
                 "lookahead_env": sum(c[2] for c in calls) / n}
 
 
-def row_oirl(args, depth: int, all_roots: bool = False, lookahead_sim_threads: int = 1) -> dict:
+def row_oirl(args, depth: int, all_roots: bool = False, lookahead_sim_threads: int = 1, compile: bool = False) -> dict:
     from _common import build_oirl_trainer, time_iterations
 
     samples = resolve_lookahead_samples(args.lookahead_samples)
@@ -245,7 +249,7 @@ def row_oirl(args, depth: int, all_roots: bool = False, lookahead_sim_threads: i
                                            frames_per_batch=args.frames_per_batch, epochs=args.epochs,
                                            minibatch_size=args.minibatch_size, run_dir=tmp,
                                            lookahead_samples=None if all_roots else samples,
-                                           lookahead_sim_threads=lookahead_sim_threads)
+                                           lookahead_sim_threads=lookahead_sim_threads, compile=compile)
         (hook,) = trainer.batch_hooks  # the DiscriminatorHook build_oirl_trainer wired
         probe = HookPhaseProbe(hook)
         trainer.batch_hooks[0] = probe
@@ -262,7 +266,8 @@ def row_oirl(args, depth: int, all_roots: bool = False, lookahead_sim_threads: i
 
 def run_row(args) -> dict:
     set_threads(args.threads)
-    name = args.row
+    name = args.row.removesuffix(COMPILED)
+    compile = args.row.endswith(COMPILED)
     before = machine_state()
     t0 = time.perf_counter()
     if name == "raw_env":
@@ -274,13 +279,13 @@ def run_row(args) -> dict:
     elif name == "sb3_ppo_1env":
         res = row_sb3(args, 1)
     elif name.startswith("ppoc_k"):
-        res = row_ppoc(args, int(name[len("ppoc_k"):]))
+        res = row_ppoc(args, int(name[len("ppoc_k"):]), compile=compile)
     elif name == "oirl_k4_depth1_all_roots":
-        res = row_oirl(args, 1, all_roots=True)
+        res = row_oirl(args, 1, all_roots=True, compile=compile)
     elif name == "oirl_k4_depth1_all_roots_sim2":
         res = row_oirl(args, 1, all_roots=True, lookahead_sim_threads=2)
     elif name.startswith("oirl_k4_depth"):
-        res = row_oirl(args, int(name[len("oirl_k4_depth"):]))
+        res = row_oirl(args, int(name[len("oirl_k4_depth"):]), compile=compile)
     elif name in EXTERNAL_ROWS:
         raise ValueError(f"row {name!r} runs in its own venv: run it through the driver (--rows {name})")
     else:
@@ -518,30 +523,40 @@ def targets_block(result: dict, recheck: dict | None = None) -> dict:
         return {"target": f"{'<=' if lower_is_better else '>='} {target}", "measured": med, "per_round": per_round,
                 "met": med <= target if lower_is_better else med >= target}
 
-    out["ppoc_k1_vs_sb3_ppo"] = ratio_entry("ppoc_k1", "sb3_ppo", TARGETS["ppoc_k1_vs_sb3_ppo"])
+    def entries(suffix: str) -> dict:
+        got: dict = {"ppoc_k1_vs_sb3_ppo": ratio_entry(f"ppoc_k1{suffix}", "sb3_ppo", TARGETS["ppoc_k1_vs_sb3_ppo"]),
+                     "oirl_k4_full_lookahead_vs_imitation_airl": ratio_entry(
+                         f"oirl_k4_depth1_all_roots{suffix}", "imitation_airl",
+                         TARGETS["oirl_k4_full_lookahead_vs_imitation_airl"])}
+        depth = ratio_entry(f"oirl_k4_depth1_all_roots{suffix}", f"oirl_k4_depth0{suffix}",
+                            TARGETS["full_lookahead_depth1_over_depth0_time"], lower_is_better=True)
+        if depth is not None:
+            # the floor: the lookahead's env steps alone (restore + physics), added to the depth-0 iteration
+            d0 = rows[f"oirl_k4_depth0{suffix}"].get("s_per_iter")
+            env_s = rows[f"oirl_k4_depth1_all_roots{suffix}"].get("lookahead_env_s_per_iter")
+            if d0 and env_s:
+                depth["floor_from_lookahead_env_steps"] = round((d0 + env_s) / d0, 3)
+        got["full_lookahead_depth1_over_depth0_time"] = depth
+        if f"oirl_k4_depth1_all_roots{suffix}" in rows:
+            rss = rows[f"oirl_k4_depth1_all_roots{suffix}"]["peak_rss_mb"]
+            got["full_lookahead_peak_rss_mb"] = {
+                "target": f"<= {TARGETS['full_lookahead_peak_rss_mb']}", "measured": rss,
+                "met": rss <= TARGETS["full_lookahead_peak_rss_mb"],
+                "what": "peak RSS of the whole oirl_k4_depth1_all_roots process (training included), an upper "
+                        "bound on the lookahead's"}
+        return got
+
+    out.update(entries(""))
     if recheck is not None and out["ppoc_k1_vs_sb3_ppo"] is not None:
         rc = {r["name"]: r for r in recheck["rows"] if r.get("steps_per_s")}
         if "ppoc_k1" in rc and "sb3_ppo" in rc:
             per_round = _per_round(rc, "ppoc_k1", "sb3_ppo")
             out["ppoc_k1_vs_sb3_ppo"]["recheck"] = {"measured": statistics.median(per_round),
                                                     "commit": recheck.get("commit"), "per_round": per_round}
-    out["oirl_k4_full_lookahead_vs_imitation_airl"] = ratio_entry(
-        "oirl_k4_depth1_all_roots", "imitation_airl", TARGETS["oirl_k4_full_lookahead_vs_imitation_airl"])
-    depth = ratio_entry("oirl_k4_depth1_all_roots", "oirl_k4_depth0", TARGETS["full_lookahead_depth1_over_depth0_time"],
-                        lower_is_better=True)
-    if depth is not None:
-        # the floor: the lookahead's env steps alone (restore + physics), added to the depth-0 iteration
-        d0, env_s = rows["oirl_k4_depth0"].get("s_per_iter"), rows["oirl_k4_depth1_all_roots"].get("lookahead_env_s_per_iter")
-        if d0 and env_s:
-            depth["floor_from_lookahead_env_steps"] = round((d0 + env_s) / d0, 3)
-    out["full_lookahead_depth1_over_depth0_time"] = depth
-    if "oirl_k4_depth1_all_roots" in rows:
-        rss = rows["oirl_k4_depth1_all_roots"]["peak_rss_mb"]
-        out["full_lookahead_peak_rss_mb"] = {
-            "target": f"<= {TARGETS['full_lookahead_peak_rss_mb']}", "measured": rss,
-            "met": rss <= TARGETS["full_lookahead_peak_rss_mb"],
-            "what": "peak RSS of the whole oirl_k4_depth1_all_roots process (training included), an upper bound "
-                    "on the lookahead's"}
+    # the same targets with OnPolicyConfig.compile=True (the *_compiled rows), where they were measured
+    compiled = {k: v for k, v in entries(COMPILED).items() if v is not None}
+    if compiled:
+        out["with_compile"] = compiled
     for name, row in (("two_threads_full_lookahead_vs_imitation_airl", "oirl_k4_depth1_all_roots_sim2"),):
         if row in rows and "imitation_airl" in rows:
             out[name] = {"measured": statistics.median(_per_round(rows, row, "imitation_airl")),

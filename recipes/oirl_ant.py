@@ -99,7 +99,7 @@ def build(cfg: OIRLTransferConfig, k: int, demos, run_dir: Path):
         critic=critic, loss=loss, batch_hooks=hooks,
         config=trainer_config(env_name, total_frames=cfg.total_frames, seed=cfg.seed, device=cfg.device,
                               eval_every=10, eval_episodes=n_eval, progress=cfg.progress,
-                              termination_lr=opts.termination_lr),
+                              termination_lr=opts.termination_lr, compile=cfg.compile),
         run_dir=run_dir, logger=cfg.logger, exp_name=run_dir.name,
         collector_fn=make_collector_fn(cfg.collector, cfg.num_workers), hparams={**asdict(cfg), "num_options": k})
     return actor, disc, trainer

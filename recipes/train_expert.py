@@ -39,6 +39,8 @@ class ExpertConfig:
     eval_episodes: int = field(default=10, metadata={"help": "episodes per evaluation"})
     export: str = field(default="", metadata={"help": "write the final policy as an expert file (.pt + .json)"})
     threads: int = field(default=1, metadata={"help": "torch threads"})
+    compile: bool = field(default=False, metadata={"help": "torch.compile the update's minibatch steps (~2x faster "
+                                                           "updates on CPU after ~10-60 s of compilation)"})
 
     def validate(self) -> None:
         if self.total_frames < 1:
@@ -63,7 +65,7 @@ def main(argv=None) -> dict:
     trainer = OnPolicyTrainer(
         env_fn=env_fn, eval_env_fn=eval_fn, actor=actor, critic=critic, loss=PPOCLoss(actor, critic),
         config=trainer_config(cfg.env, total_frames=cfg.total_frames, seed=cfg.seed, device=cfg.device,
-                              eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes),
+                              eval_every=cfg.eval_every, eval_episodes=cfg.eval_episodes, compile=cfg.compile),
         run_dir=run_dir, logger=cfg.logger, exp_name=f"expert-{cfg.env}", hparams=asdict(cfg),
     )
     history = trainer.train()

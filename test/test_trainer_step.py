@@ -1,6 +1,7 @@
 """OnPolicyTrainer.step: the iteration train() runs, callable on batches collected by a loop of one's own."""
 import pytest
 import torch
+from torch._dynamo.utils import counters
 from torchrl.collectors import Collector
 
 from torchrl_oirl.envs import make_env, make_option_env
@@ -46,3 +47,34 @@ def test_step_refuses_a_non_finite_batch(tmp_path):
     batch["next", "reward"][0, 0] = float("nan")
     with pytest.raises(NonFiniteBatchError, match="Iteration 1"):
         trainer.step(batch)
+
+
+def test_compiled_update_is_the_eager_update(tmp_path):
+    """config.compile runs the same minibatch maths (loss forward/backward, clipping, Adam) through torch.compile:
+    after a whole update (2 epochs × 2 minibatches, options K=2) parameters and metrics match eager to rounding."""
+    trainers = {}
+    for mode in (False, True):
+        trainer, env_fn = _trainer(tmp_path / str(mode))
+        trainer.config.compile = mode
+        trainers[mode] = trainer
+    collector = Collector(env_fn(), trainers[False].actor, frames_per_batch=BATCH, total_frames=BATCH)
+    batch = next(iter(collector))
+    collector.shutdown()
+    metrics, graphs = {}, {}
+    for mode, trainer in trainers.items():
+        b = batch.clone()
+        trainer.loss.compute_advantage(b)
+        torch.manual_seed(1)  # the same minibatch order
+        before = counters["stats"]["unique_graphs"]
+        metrics[mode] = trainer.update(b)
+        graphs[mode] = counters["stats"]["unique_graphs"] - before
+    assert graphs[False] == 0 and graphs[True] > 0  # compiled means compiled
+    assert metrics[True].keys() == metrics[False].keys()
+    for k, v in metrics[False].items():
+        assert metrics[True][k] == pytest.approx(v, rel=1e-4, abs=1e-5), k
+    for a, b in zip(trainers[False].actor.parameters(), trainers[True].actor.parameters()):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
+    assert any(not torch.equal(a, b) for a, b in zip(_trainer(tmp_path / "fresh")[0].actor.parameters(),
+                                                      trainers[True].actor.parameters()))  # it did train
+    with pytest.raises(ValueError, match="compile must be True or False"):
+        OnPolicyConfig(compile="yes").validate()

@@ -229,6 +229,7 @@ class GaussianIntraOptionPolicy(IntraOptionPolicy):
             raise ValueError(f"Action bounds must satisfy high > low, got low={low}, high={high}.")
         self.register_buffer("low", low)
         self.register_buffer("high", high)
+        self._fast()  # caches whether the bounds are [-1, 1] (what a compiled update reads)
 
     def params(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Every option's ``(loc, scale)``, each ``[..., K, action_dim]``."""
@@ -247,6 +248,10 @@ class GaussianIntraOptionPolicy(IntraOptionPolicy):
         (other bounds add TorchRL's affine transform: those go through :meth:`dist`)."""
         if self.distribution == "normal":
             return True
+        if torch.compiler.is_compiling():
+            # torch.compile cannot trace the data-pointer check below: the value cached by the last eager
+            # call (at the latest the collection before the update; the bounds are buffers) stands
+            return self._unit_bounds
         key = (self.low.data_ptr(), self.low._version, self.high.data_ptr(), self.high._version)
         if getattr(self, "_unit_bounds_key", None) != key:
             self._unit_bounds = bool((self.low == -1.0).all()) and bool((self.high == 1.0).all())

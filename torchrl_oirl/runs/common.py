@@ -65,12 +65,12 @@ def build_policy(env: EnvBase, num_options: int, env_name: str, **overrides):
 
 def trainer_config(env_name: str, *, total_frames: int, seed: int, device: str = "cpu", eval_every: int = 10,
                    eval_episodes: int = 10, progress: bool = True, checkpoint_every: int = 10,
-                   termination_lr: float | None = None) -> OnPolicyConfig:
+                   termination_lr: float | None = None, compile: bool = False) -> OnPolicyConfig:
     d = family_defaults(env_name)
     return OnPolicyConfig(total_frames=total_frames, frames_per_batch=d.frames_per_batch, epochs=d.epochs,
                           minibatch_size=d.minibatch_size, lr=d.lr, seed=seed, device=device,
                           eval_every=eval_every, eval_episodes=eval_episodes, progress=progress,
-                          checkpoint_every=checkpoint_every, termination_lr=termination_lr)
+                          checkpoint_every=checkpoint_every, termination_lr=termination_lr, compile=compile)
 
 
 def make_collector_fn(kind: str = "single", num_workers: int = 2):

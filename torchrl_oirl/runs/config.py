@@ -58,6 +58,9 @@ class OIRLTrainingConfig:
     collector: str = field(default="single", metadata={"help": "single | multisync | ray"})
     num_workers: int = field(default=2, metadata={"help": "collector workers for multisync/ray"})
     threads: int = field(default=1, metadata={"help": "torch threads"})
+    compile: bool = field(default=False, metadata={
+        "help": "torch.compile the update's minibatch steps (~2x faster updates on CPU, after ~10-60 s of "
+                "compilation; float rounding differs from eager)"})
     progress: bool = field(default=True, metadata={"help": "progress bars"})
 
     def validate(self) -> None:

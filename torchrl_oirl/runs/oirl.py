@@ -89,12 +89,13 @@ def build_oirl(*, env_name: str, demos, num_options: int, depth: int, total_fram
                hparams: dict[str, Any] | None = None, env_fn: Callable[[], EnvBase] | None = None,
                eval_env_fn: Callable[[], EnvBase] | None = None,
                lookahead_env_fn: Callable[[int], EnvBase] | None = None,
-               extra_batch_hooks: Sequence[Any] = (), config: OnPolicyConfig | None = None) -> dict[str, Any]:
+               extra_batch_hooks: Sequence[Any] = (), config: OnPolicyConfig | None = None,
+               compile: bool = False) -> dict[str, Any]:
     """The pieces of one oIRL run, wired and not yet trained: ``actor``, ``critic``, ``discriminator``,
     ``trainer`` (its ``train()`` runs the whole budget, its ``step(batch)`` one iteration) and ``arch``.
 
-    ``config`` replaces the env family's trainer settings (the benchmarks' fixed PPO settings); the other
-    arguments are :func:`train_oirl`'s."""
+    ``config`` replaces the env family's trainer settings (the benchmarks' fixed PPO settings); ``compile``
+    is :attr:`OnPolicyConfig.compile` of those settings; the other arguments are :func:`train_oirl`'s."""
     seed_everything(seed)  # before the networks: their initial weights come from torch's generator
     n_envs = num_envs or family_defaults(env_name).num_envs
     env_fn = env_fn or (lambda: make_training_env(env_name, num_options, num_envs=n_envs))
@@ -115,7 +116,8 @@ def build_oirl(*, env_name: str, demos, num_options: int, depth: int, total_fram
     env.close()
     if config is None:
         config = trainer_config(env_name, total_frames=total_frames, seed=seed, device=device, eval_every=eval_every,
-                                eval_episodes=eval_episodes, progress=progress, termination_lr=options.termination_lr)
+                                eval_episodes=eval_episodes, progress=progress, termination_lr=options.termination_lr,
+                                compile=compile)
     trainer = OnPolicyTrainer(
         env_fn=env_fn, eval_env_fn=eval_fn, actor=actor, critic=critic, loss=oirl, config=config,
         run_dir=run_dir, logger=logger, exp_name=Path(run_dir).name, batch_hooks=[*hooks, *extra_batch_hooks],

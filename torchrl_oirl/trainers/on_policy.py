@@ -86,6 +86,12 @@ class OnPolicyConfig:
         device: where the networks and the loss run.
         termination_lr: the termination head's own Adam step size (``None``: ``lr``); PPOC's code trains
             β with 5e-7 so that the termination advantage cannot drive β to 0 within a few updates.
+        compile: ``torch.compile`` the update's two per-minibatch pieces — the loss's forward (with its
+            backward, by AOTAutograd) and the gradient clipping + Adam step. The same maths in fewer,
+            fused kernels: on CPU with the paper's 2×64 networks a minibatch update is ~2× faster
+            (``benchmarks/throughput.py``'s ``*_compiled`` rows), after a one-off compilation of
+            ~10–60 s per process; results differ from eager ones by float rounding, so a run is
+            reproducible with the same setting.
     """
 
     total_frames: int = 1_000_000
@@ -102,6 +108,7 @@ class OnPolicyConfig:
     progress: bool = True
     device: str = "cpu"
     termination_lr: float | None = None
+    compile: bool = False
 
     def validate(self) -> None:
         for name in ("total_frames", "frames_per_batch", "epochs", "checkpoint_every", "eval_episodes"):
@@ -120,6 +127,8 @@ class OnPolicyConfig:
             raise ValueError(f"max_grad_norm must be > 0, got {self.max_grad_norm}.")
         if self.termination_lr is not None and not self.termination_lr > 0:
             raise ValueError(f"termination_lr must be > 0 (or None for lr), got {self.termination_lr}.")
+        if not isinstance(self.compile, bool):
+            raise ValueError(f"compile must be True or False, got {self.compile!r}.")
 
 
 class BatchHook(Protocol):
@@ -234,6 +243,7 @@ class OnPolicyTrainer:
                       {"params": [p for p in params if id(p) in own], "lr": config.termination_lr}]
             groups = [g for g in groups if g["params"]]
         self.optimizer = _make_adam(groups, lr=config.lr, eps=config.adam_eps)
+        self._minibatch_fns: tuple[Callable, Callable] | None = None  # built on the first update
         self.frames = 0
         self.iteration = 0
         # the final evaluation of ``config.total_frames`` is done (a resume then has nothing to do)
@@ -318,6 +328,29 @@ class OnPolicyTrainer:
         return True
 
     # ------------------------------------------------------------------ loop
+    def _minibatch_steps(self) -> tuple[Callable, Callable]:
+        """``(loss forward, clip + Adam step)`` of one minibatch, compiled once if ``config.compile``."""
+        if self._minibatch_fns is None:
+            params = [p for group in self.optimizer.param_groups for p in group["params"]]
+            max_norm = float(self.config.max_grad_norm)
+            # the inlined clipping needs one CPU device and one dtype (checked once, not per step)
+            inline_clip = len({(p.device, p.dtype) for p in params}) == 1 and params[0].device.type == "cpu"
+            optimizer = self.optimizer
+
+            def clip_and_step() -> torch.Tensor:
+                if inline_clip:
+                    grad_norm = _clip_grad_norm(params, max_norm)
+                else:
+                    grad_norm = torch.nn.utils.clip_grad_norm_(params, max_norm)
+                optimizer.step()
+                return grad_norm
+
+            loss_fn: Callable = self.loss
+            if self.config.compile:
+                loss_fn, clip_and_step = torch.compile(self.loss), torch.compile(clip_and_step)
+            self._minibatch_fns = (loss_fn, clip_and_step)
+        return self._minibatch_fns
+
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """``epochs`` passes of shuffled minibatches over a flat batch with advantages."""
         cfg = self.config
@@ -325,17 +358,14 @@ class OnPolicyTrainer:
         flat = batch.select(*keys).reshape(-1).to(self.device)
         n = flat.shape[0]
         all_params = [p for group in self.optimizer.param_groups for p in group["params"]]
-        params = all_params  # one global gradient norm over every group, as clip_grad_norm_ over the model
-        max_norm = float(cfg.max_grad_norm)
-        # the inlined clipping below needs one CPU device and one dtype (checked once, not per step)
-        inline_clip = len({(p.device, p.dtype) for p in params}) == 1 and params[0].device.type == "cpu"
+        loss_fn, clip_and_step = self._minibatch_steps()
         names: list[str] | None = None
         loss_names: list[str] = []
         rows: list[torch.Tensor] = []
         for _ in range(cfg.epochs):
             # one gather per epoch, then cheap contiguous slices
             for minibatch in flat[torch.randperm(n, device=flat.device)].split(self.minibatch_size):
-                out = self.loss(minibatch)
+                out = loss_fn(minibatch)
                 if names is None:
                     names = list(out.keys())
                     loss_names = [k for k in names if k.startswith("loss_")]
@@ -346,11 +376,7 @@ class OnPolicyTrainer:
                 for p in all_params:  # optimizer.zero_grad(set_to_none=True), without its per-call wrappers
                     p.grad = None
                 total.backward()
-                if inline_clip:
-                    grad_norm = _clip_grad_norm(params, max_norm)
-                else:
-                    grad_norm = torch.nn.utils.clip_grad_norm_(params, max_norm)
-                self.optimizer.step()
+                grad_norm = clip_and_step()
                 # one flat row of detached figures per minibatch; averaged once at the end
                 rows.append(torch.cat([v.detach().reshape(-1) for v in values]
                                       + [grad_norm.reshape(1)]))

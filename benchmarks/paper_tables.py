@@ -24,7 +24,9 @@ deterministic policy (on the deterministic MiniGrid mazes also the sampled one) 
 episodes), recording return, success (MiniGrid: return > 0; Ant-Maze / Ant-Push: the env's goal test), option
 usage and the learning curve
 (evaluation on the source every 10 iterations, which is where the budget's plateau is read).
-Each finished run is one JSON record under ``results/paper_tables/records/`` (committed); a line
+The MuJoCo tables' runs train with ``OnPolicyConfig.compile`` (the update through ``torch.compile``, ~1.8×
+faster on CPU; the same maths to float rounding); the maze table, begun before it existed, stays eager
+(each record says which). Each finished run is one JSON record under ``results/paper_tables/records/`` (committed); a line
 per run goes to ``results/MANIFEST``. ``--report`` writes ``results/RESULTS.md`` (each table in the
 paper's layout, mean ± std over seeds beside the paper's figures and as a fraction of ground
 truth), per-seed CSVs and marks every table partial until all its runs are in; the hand-written
@@ -69,7 +71,7 @@ TABLES = {
              # gridresults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target maze
              "paper": {"LavaCrossing-R": (0.64, 0.67, 0.81, 1.00), "FlowerMaze-T": (0.11, 0.20, 0.23, 1.00)}},
     "gait": {"tasks": {"Ant": ["BigAnt", "AmputatedAnt"]}, "seeds": (0, 1, 2), "gt_seeds": (0, 1),
-             "frames": 1_024_000, "gt_frames": 2_000_000, "eval_episodes": 100, "metric": "return",
+             "frames": 1_024_000, "gt_frames": 2_000_000, "eval_episodes": 100, "metric": "return", "compile": True,
              # gaitResults: AIRL / oIRL-2 / oIRL-4 / ground truth, return on the target body
              "paper": {"BigAnt": (-11.6, 4.7, -1.7, 142.9), "AmputatedAnt": (134.3, 122.6, 167.1, 335.4)}},
     # the demonstrations come from the bundled waypoint experts (AntMaze.pt / AntPush.pt, issue 17);
@@ -78,6 +80,7 @@ TABLES = {
     "hierarchical": {"tasks": {"AntMaze": ["BigAntMaze", "AmputatedAntMaze"], "AntPush": ["BigAntPush", "AmputatedAntPush"]},
                      "seeds": (0, 1, 2), "gt_seeds": (0,), "gt_bodies": ("BigAnt", "AmputatedAnt"),
                      "frames": 1_024_000, "gt_frames": 5_000_000, "eval_episodes": 100, "metric": "success",
+                     "compile": True,
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
                      "paper": {"BigAntMaze": (0.28, 0.62, 0.55, 0.96), "AmputatedAntMaze": (0.14, 0.29, 0.31, 0.98),
                                "BigAntPush": (0.02, 0.46, 0.55, 0.90), "AmputatedAntPush": (0.17, 0.34, 0.41, 0.86)}},
@@ -85,6 +88,7 @@ TABLES = {
     # curves are the gait table's source runs
     "locomotion": {"tasks": {"HalfCheetah": [], "Walker2d": []}, "seeds": (0, 1, 2), "gt_seeds": (),
                    "frames": 1_024_000, "gt_frames": 0, "eval_episodes": 10, "metric": "return", "paper": {},
+                   "compile": True,
                    "figure": {"HalfCheetah": "locomotion", "Walker2d": "locomotion", "Ant": "gait"}},
 }
 ROW_NAMES = ("AIRL", "oIRL-2", "oIRL-4", "ground truth")
@@ -143,15 +147,16 @@ def train_policy(run: dict, where: Path):
     """Train (or resume; a finished run only loads) the policy of an oIRL/AIRL or PPO ground-truth run.
     Returns ``(actor, learning curve)``."""
     episodes = TABLES[run["table"]]["eval_episodes"]
+    compile = TABLES[run["table"]].get("compile", False)  # the MuJoCo tables' long runs: the faster update
     if run["method"] == "ground truth":
         actor = ground_truth_policy(run["targets"][0], total_frames=run["frames"], seed=run["seed"], run_dir=where,
-                                    eval_episodes=min(episodes, 10), progress=False)
+                                    eval_episodes=min(episodes, 10), progress=False, compile=compile)
         return actor, []
     k, depth = METHODS[run["method"]]
     demos, _, _, _ = expert_demonstrations(run["source"], run["source"], 50, 0)
     out = train_oirl(env_name=run["source"], demos=demos, num_options=k, depth=depth, total_frames=run["frames"],
                      seed=run["seed"], run_dir=where, lookahead_samples=512, eval_every=10,
-                     eval_episodes=min(episodes, 10), progress=False)
+                     eval_episodes=min(episodes, 10), progress=False, compile=compile)
     return out["actor"], learning_curve(out["history"], "eval/return_mean")
 
 
@@ -183,6 +188,7 @@ def train_one(run: dict, records: Path, run_dir: Path) -> dict:
         if samples_policy(run):
             extra["evals_sampled"] = evaluate_run(run, actor, deterministic=False)
     record = {**run, "evals": evals, **extra, "curve_eval_return": curve, "seconds": time.time() - t0,
+              "compile": TABLES[run["table"]].get("compile", False),
               "commit": git_head(), "command": command_line()}
     write_json_atomic(records / f"{run_key(run)}.json", record)
     # results/MANIFEST for the default records directory

@@ -109,9 +109,9 @@ def train_ground_truth(env_name: str, *, total_frames: int, seed: int, run_dir: 
 
 
 def ground_truth_policy(env_name: str, *, total_frames: int, seed: int, run_dir: str | Path, eval_episodes: int = 10,
-                        device: str = "cpu", logger: str = "csv", progress: bool = True):
+                        device: str = "cpu", logger: str = "csv", progress: bool = True, compile: bool = False):
     """PPO (one option) trained on ``env_name``'s own reward; resumes from ``run_dir`` (a finished run
-    only loads its weights). Returns the actor."""
+    only loads its weights; ``compile``: :attr:`OnPolicyConfig.compile`). Returns the actor."""
     seed_everything(seed)  # before the networks: their initial weights come from torch's generator
     n_envs = family_defaults(env_name).num_envs
     env_fn = lambda: make_training_env(env_name, 1, num_envs=n_envs)  # noqa: E731
@@ -120,7 +120,7 @@ def ground_truth_policy(env_name: str, *, total_frames: int, seed: int, run_dir:
         env_fn=env_fn, eval_env_fn=lambda: make_training_env(env_name, 1, num_envs=min(eval_episodes, 10)),
         actor=actor, critic=critic, loss=PPOCLoss(actor, critic),
         config=trainer_config(env_name, total_frames=total_frames, seed=seed, device=device, eval_every=0,
-                              eval_episodes=min(eval_episodes, 10), progress=progress),
+                              eval_episodes=min(eval_episodes, 10), progress=progress, compile=compile),
         run_dir=run_dir, logger=logger, exp_name=Path(run_dir).name,
     )
     trainer.train()

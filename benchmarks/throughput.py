@@ -70,7 +70,8 @@ from _common import (ROOT, MACHINE_NOTE, command_line, git_head, machine_state, 
 
 ROWS = ("raw_env", "torchrl_ppo", "sb3_ppo", "sb3_ppo_1env", "imitation_airl", "ppoc_k1", "ppoc_k2", "ppoc_k4",
         "oirl_k4_depth0", "oirl_k4_depth1", "oirl_k4_depth1_all_roots", "oirl_k4_depth1_all_roots_sim2",
-        "ppoc_k1_compiled", "oirl_k4_depth0_compiled", "oirl_k4_depth1_all_roots_compiled")
+        "ppoc_k1_compiled", "oirl_k4_depth0_compiled", "oirl_k4_depth1_all_roots_compiled",
+        "oirl_k4_depth1_all_roots_sim2_compiled")
 PACKAGE_ROWS = tuple(r for r in ROWS if r.startswith(("ppoc_", "oirl_")))
 COMPILED = "_compiled"  # row suffix: the same row with OnPolicyConfig.compile=True
 GYM_IDS = {"Ant": "Ant-v5", "HalfCheetah": "HalfCheetah-v5", "Walker2d": "Walker2d-v5",
@@ -283,7 +284,7 @@ def run_row(args) -> dict:
     elif name == "oirl_k4_depth1_all_roots":
         res = row_oirl(args, 1, all_roots=True, compile=compile)
     elif name == "oirl_k4_depth1_all_roots_sim2":
-        res = row_oirl(args, 1, all_roots=True, lookahead_sim_threads=2)
+        res = row_oirl(args, 1, all_roots=True, lookahead_sim_threads=2, compile=compile)
     elif name.startswith("oirl_k4_depth"):
         res = row_oirl(args, int(name[len("oirl_k4_depth"):]), compile=compile)
     elif name in EXTERNAL_ROWS:
@@ -557,7 +558,9 @@ def targets_block(result: dict, recheck: dict | None = None) -> dict:
     compiled = {k: v for k, v in entries(COMPILED).items() if v is not None}
     if compiled:
         out["with_compile"] = compiled
-    for name, row in (("two_threads_full_lookahead_vs_imitation_airl", "oirl_k4_depth1_all_roots_sim2"),):
+    for name, row in (("two_threads_full_lookahead_vs_imitation_airl", "oirl_k4_depth1_all_roots_sim2"),
+                      ("two_threads_full_lookahead_vs_imitation_airl_with_compile",
+                       "oirl_k4_depth1_all_roots_sim2_compiled")):
         if row in rows and "imitation_airl" in rows:
             out[name] = {"measured": statistics.median(_per_round(rows, row, "imitation_airl")),
                          "per_round": _per_round(rows, row, "imitation_airl"),

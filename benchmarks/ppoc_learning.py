@@ -11,7 +11,9 @@ Methods:
 * ``K1``, ``K2``, ``K4``: :class:`~torchrl_oirl.objectives.PPOCLoss` in
   :class:`~torchrl_oirl.trainers.OnPolicyTrainer`, built as ``recipes/train_expert.py`` does,
   with the env family's paper defaults (MuJoCo: 2048 steps/batch, 10 epochs, minibatch 64 for
-  K=1 and 32 for K>1, Adam 3e-4).
+  K=1 and 32 for K>1, Adam 3e-4);
+* ``K1_compiled``: ``K1`` with ``OnPolicyConfig.compile=True`` (the learning check of the compiled update:
+  the same return within seed noise).
 
 Final figures per method: ``final_return_mean`` = mean over seeds of each seed's mean return
 over the final evaluation's episodes; ``final_return_std`` = standard deviation of the final
@@ -63,7 +65,8 @@ from _common import (ROOT, MACHINE_NOTE, TorchRLPPO, build_ppoc_trainer, command
 from torchrl_oirl.runs.common import family_defaults
 from torchrl_oirl.trainers import OnPolicyTrainer, evaluate_policy
 
-METHODS = ("torchrl_ppo", "K1", "K2", "K4")
+METHODS = ("torchrl_ppo", "K1", "K2", "K4", "K1_compiled")
+COMPILED = "_compiled"  # method suffix: the same PPOC run with OnPolicyConfig.compile=True
 
 
 class _RecordingTrainer(OnPolicyTrainer):
@@ -97,18 +100,18 @@ class _RecordingTrainer(OnPolicyTrainer):
         self.resumed_at = self.frames
 
 
-def run_ppoc(env_name: str, k: int, seed: int, args, tmp: str) -> dict:
+def run_ppoc(env_name: str, k: int, seed: int, args, tmp: str, compile: bool = False) -> dict:
     d = family_defaults(env_name)
     # with a run cache, a run checkpoints every 10 iterations and an interrupted run resumes
     # (named after the cache key, so a checkpoint of another budget is never resumed)
-    key = _cache_key(env_name, f"K{k}", seed, args)
+    key = _cache_key(env_name, f"K{k}{COMPILED if compile else ''}", seed, args)
     run_dir = (Path(args.run_cache) / "checkpoints" / "-".join(f"{name}={value}" for name, value in key.items())
                if args.run_cache else Path(tmp) / f"{env_name}-K{k}-s{seed}")
     trainer = build_ppoc_trainer(env_name, k, num_envs=args.num_envs or d.num_envs,
                                  frames_per_batch=d.frames_per_batch, epochs=d.epochs,
                                  minibatch_size=d.minibatch_size, seed=seed, run_dir=run_dir,
                                  total_frames=args.frames, lr=d.lr, eval_episodes=args.eval_episodes,
-                                 eval_every=args.eval_every, trainer_cls=_RecordingTrainer)
+                                 eval_every=args.eval_every, trainer_cls=_RecordingTrainer, compile=compile)
     trainer.config.checkpoint_every = 10
     trainer.eval_records = []
     trainer.resumed_at = None
@@ -321,7 +324,8 @@ def main() -> None:
                         if method == "torchrl_ppo":
                             run = run_torchrl_ppo(env_name, seed, env_args)
                         else:
-                            run = run_ppoc(env_name, int(method[1:]), seed, env_args, tmp)
+                            run = run_ppoc(env_name, int(method[1:].removesuffix(COMPILED)), seed, env_args, tmp,
+                                           compile=method.endswith(COMPILED))
                         run["machine_state"] = {"start": start, "end": machine_state()}
                         run["commit"] = meta["code"]
                         if cache:

@@ -81,6 +81,9 @@ class SACExpertConfig:
     num_envs: int = field(default=1, metadata={"help": "envs stepped in one batch (each step adds num_envs transitions)"})
     num_cells: tuple[int, ...] = field(default=(256, 256), metadata={"help": "hidden sizes of the actor (the expert's trunk)"})
     q_num_cells: tuple[int, ...] = field(default=(256, 256), metadata={"help": "hidden sizes of each Q network (ReLU)"})
+    goals_per_episode: int = field(default=0, metadata={
+        "help": "AntGoal envs: goals to reach per episode (0 = the env's own, 1). More teaches the skill to chain "
+                "goals, which a waypoint expert needs (a one-goal skill reached 3 chained goals in 5 of 10 episodes)"})
     max_episode_steps: int = field(default=0, metadata={"help": "episode horizon; 0 = the env's own (Ant: 1000). "
                                                                 "Shorter only for quick checks"})
     eval_every: int = field(default=20_000, metadata={"help": "frames between deterministic evaluations (0 = none)"})
@@ -103,7 +106,7 @@ class SACExpertConfig:
                                  f"or more.")
         if not self.utd > 0:
             raise ValueError(f"utd (gradient steps per env step) must be > 0, got {self.utd}; pass e.g. --utd 1.")
-        for name in ("learning_starts", "eval_every", "max_episode_steps"):
+        for name in ("learning_starts", "eval_every", "max_episode_steps", "goals_per_episode"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}; pass --{name.replace('_', '-')} 0 "
                                  f"or more.")
@@ -119,6 +122,9 @@ class SACExpertConfig:
                              f"{self.num_cells} and {self.q_num_cells}; e.g. --num-cells 256 256.")
         if self.logger not in ("csv", "wandb", "none"):
             raise ValueError(f"logger must be csv, wandb or none, got {self.logger!r}")
+        if self.goals_per_episode and not self.env.endswith("AntGoal"):
+            raise ValueError(f"goals_per_episode applies to the AntGoal envs (AntGoal, BigAntGoal, ...), not "
+                             f"{self.env!r}; leave it at 0.")
         if family_defaults(self.env).distribution == "categorical":  # an unknown env raises its own clear error
             raise ValueError(f"env {self.env!r} has a discrete action space. SAC needs a continuous action space; "
                              f"use recipes/train_expert.py (PPO).")
@@ -229,6 +235,8 @@ def main(argv=None) -> dict:
     run_dir = Path(cfg.run_dir or f"runs/expert-sac-{cfg.env}-s{cfg.seed}")
     save_config(cfg, run_dir / "config.json")
     env_params = {"max_episode_steps": cfg.max_episode_steps} if cfg.max_episode_steps else {}
+    if cfg.goals_per_episode:
+        env_params["goals_per_episode"] = cfg.goals_per_episode
     env = make_training_env(cfg.env, 1, num_envs=cfg.num_envs, seed=cfg.seed, **env_params)
     eval_env = make_training_env(cfg.env, 1, num_envs=min(cfg.eval_episodes, 10), **env_params)
     seed_everything(cfg.seed)  # before the networks: their initial weights come from torch's generator
@@ -239,6 +247,9 @@ def main(argv=None) -> dict:
     # ---- resume
     ckpt_path = run_dir / "checkpoints" / "latest.pt"
     frames, updates, curve, history, run_id, resumed = 0, 0, [], [], None, False
+    # every config the run has trained under, with the frame it took over at: a resume may change what
+    # RESUME_FIELDS leaves free (e.g. goals_per_episode, a curriculum), and the record keeps both
+    configs = [{"from_frames": 0, **asdict(cfg)}]
     if ckpt_path.is_file():
         state = load_checkpoint(ckpt_path)
         theirs = {k: _plain(state.get("config", {}).get(k)) for k in RESUME_FIELDS}
@@ -250,6 +261,9 @@ def main(argv=None) -> dict:
         actor.load_state_dict(state["actor"])
         optimizer.load_state_dict(state["optimizer"])
         frames, updates, run_id = state["frames"], state["updates"], state["run_id"]
+        configs = list(state.get("configs", [{"from_frames": 0, **state["config"]}]))
+        if {k: v for k, v in configs[-1].items() if k != "from_frames"} != asdict(cfg):
+            configs.append({"from_frames": frames, **asdict(cfg)})
         curve, history = [tuple(c) for c in state["curve"]], list(state["history"])
         restore_rng_state(state["rng"])
         if state.get("env_rng") is not None and cfg.num_envs == state["config"]["num_envs"]:
@@ -263,6 +277,7 @@ def main(argv=None) -> dict:
     def checkpoint() -> None:
         save_checkpoint({"format": CHECKPOINT_FORMAT, "kind": "sac-expert", "config": asdict(cfg),
                          "arch": expert_arch(cfg),  # what rebuilds the actor (benchmarks/goal_ant_checkpoint.py)
+                         "configs": configs,
                          "frames": frames, "updates": updates, "run_id": run_id, "curve": curve, "history": history,
                          "actor": actor.state_dict(), "loss": loss.state_dict(), "optimizer": optimizer.state_dict(),
                          "rng": capture_rng_state(), "env_rng": env_rng_state(env)}, ckpt_path)
@@ -347,8 +362,11 @@ def main(argv=None) -> dict:
         # the periodic deterministic evaluations: (frames, mean return), bundled with the expert
         "curve": [(float(f), m) for f, m, _ in curve],
     }
-    if cfg.max_episode_steps:
-        result["max_episode_steps"] = cfg.max_episode_steps
+    for name in ("max_episode_steps", "goals_per_episode"):
+        if getattr(cfg, name):
+            result[name] = getattr(cfg, name)
+    if len(configs) > 1:
+        result["configs"] = configs
     with atomic_file(run_dir / "results.json") as tmp:
         tmp.write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))

@@ -138,6 +138,11 @@ def test_rerun_resumes_from_the_checkpoint(toy_run):
     env = make_training_env(ENV, 1, num_envs=1, max_episode_steps=HORIZON)
     rebuilt, _ = make_option_actor_critic(env, 1, **state["arch"])
     rebuilt.load_state_dict(state["actor"])
+    # a resume under other free settings (a curriculum) keeps the record of each and where it took over
+    fourth = sac.main([*TOY, "--total-frames", "1200", "--run-dir", str(run_dir), "--logger", "none",
+                       "--learning-starts", "100"])
+    assert [(c["from_frames"], c["learning_starts"], c["total_frames"]) for c in fourth["configs"]] == [
+        (0, 200, 600), (600, 200, 900), (900, 100, 1200)]
     # a checkpoint of another architecture is refused, not silently mixed
     with pytest.raises(CheckpointError, match="not a checkpoint of this SAC run"):
         sac.main([*TOY, "--total-frames", "1200", "--run-dir", str(run_dir), "--num-cells", "16", "16",
@@ -155,6 +160,8 @@ def test_rerun_resumes_from_the_checkpoint(toy_run):
     ({"env": "Antt"}, r"Unknown environment 'Antt': did you mean 'Ant'\?"),
     ({"env": "GridWorld"}, r"SAC needs a continuous action space; use recipes/train_expert.py \(PPO\)"),
     ({"env": "LavaCrossing-M"}, r"'LavaCrossing-M' has a discrete action space"),
+    ({"goals_per_episode": 3}, r"goals_per_episode applies to the AntGoal envs .* not 'Ant'; leave it at 0"),
+    ({"env": "AntGoal", "goals_per_episode": -1}, r"goals_per_episode must be >= 0, got -1"),
 ])
 def test_bad_settings_name_the_field_and_the_fix(kw, message):
     cfg = sac.SACExpertConfig(**kw)

@@ -257,12 +257,16 @@ def test_lookahead_exactness_gridworld():
     assert torch.equal(out["sim_state"], orig["sim_state"])
 
 
-def test_lookahead_env_cache_is_bounded_and_results_unchanged():
-    env = GridWorldEnv(num_envs=11, seed=4)
+def _stored_states(n: int, seed: int):
+    """``n`` GridWorld states one random step in (what a collector stores) and the actions to take from them."""
+    env = GridWorldEnv(num_envs=n, seed=seed)
     td = env.reset()
-    td["action"] = torch.randint(0, 4, (11,))
-    stored = env.step(td)["next"].clone()
-    follow = torch.randint(0, 4, (11,))
+    td["action"] = torch.randint(0, 4, (n,))
+    return env.step(td)["next"].clone(), torch.randint(0, 4, (n,))
+
+
+def test_lookahead_env_cache_is_bounded_and_results_unchanged():
+    stored, follow = _stored_states(11, seed=4)
     closed = []
 
     def fn(n):
@@ -287,11 +291,7 @@ def test_lookahead_env_cache_is_bounded_and_results_unchanged():
 
 
 def test_lookahead_steps_a_large_batch_in_chunks_of_max_rows():
-    env = GridWorldEnv(num_envs=23, seed=5)
-    td = env.reset()
-    td["action"] = torch.randint(0, 4, (23,))
-    stored = env.step(td)["next"].clone()
-    follow = torch.randint(0, 4, (23,))
+    stored, follow = _stored_states(23, seed=5)
     whole = EnvLookahead(gridworld_fn(), ["observation"], pad_to=4)
     chunked = EnvLookahead(gridworld_fn(), ["observation"], pad_to=4, max_rows=8)
     a, b = whole.step(stored, follow), chunked.step(stored, follow)

@@ -7,8 +7,8 @@ Tables (``../shared/paper/oirl.tex``):
   truth = PPO trained on the target; 5 seeds, 10 evaluation episodes per seed.
 * ``gait`` (``gaitResults``): Ant → BigAnt / Amputated Ant, return; the same rows, 3 seeds, the paper's
   500 iterations of 2,048 steps, 100 evaluation episodes; ground truth = PPO 2M steps on each target
-  (2 seeds). It needs a strong Ant expert (issue 14.1): the bundled one is weak, so these runs come
-  after the maze table in the plan.
+  (2 seeds). It needs a strong Ant expert (issue 14.1): its oIRL/AIRL runs wait (the driver says so and runs
+  the rest) until the bundled Ant expert returns ≥ 1,000 (``expert_floor``; ``--expert-floor`` lowers the bar).
 * ``locomotion`` (the locomotion figure): imitation return per iteration on HalfCheetah and Walker2d (AIRL,
   oIRL-2, oIRL-4, 3 seeds, 500 iterations of 2,048 steps; Ant's curves are the gait table's source runs), mean ±
   std bands with the expert's return, ``results/paper_tables/locomotion.png``.
@@ -72,6 +72,9 @@ TABLES = {
              "paper": {"LavaCrossing-R": (0.64, 0.67, 0.81, 1.00), "FlowerMaze-T": (0.11, 0.20, 0.23, 1.00)}},
     "gait": {"tasks": {"Ant": ["BigAnt", "AmputatedAnt"]}, "seeds": (0, 1, 2), "gt_seeds": (0, 1),
              "frames": 1_024_000, "gt_frames": 2_000_000, "eval_episodes": 100, "metric": "return", "compile": True,
+             # imitating a weak expert measures nothing: these runs wait until the bundled Ant expert reaches
+             # issue 14.1's target (the PPO one returns 39.1; --expert-floor lowers the bar to the best reached)
+             "expert_floor": {"Ant": 1000.0},
              # gaitResults: AIRL / oIRL-2 / oIRL-4 / ground truth, return on the target body
              "paper": {"BigAnt": (-11.6, 4.7, -1.7, 142.9), "AmputatedAnt": (134.3, 122.6, 167.1, 335.4)}},
     # the demonstrations come from the bundled waypoint experts (AntMaze.pt / AntPush.pt, issue 17);
@@ -114,6 +117,30 @@ def plan() -> list[dict]:
                                  "targets": [t for ts in spec["tasks"].values() for t in ts if t.startswith(body)],
                                  "seed": spec["gt_seeds"][i], "frames": spec["gt_frames"]})
     return runs
+
+
+def held_back(runs: list[dict], floor: float | None = None) -> tuple[list[dict], list[str]]:
+    """Split ``runs`` into those to do now and the reasons the rest wait: an oIRL/AIRL run of a table with an
+    ``expert_floor`` waits while its source's bundled expert returns less (``floor`` overrides the tables')."""
+    ready, reasons = [], {}
+    for run in runs:
+        spec_floor = TABLES[run["table"]].get("expert_floor", {}).get(run["source"])
+        need = spec_floor if floor is None or spec_floor is None else floor
+        if need is None or run["method"] == "ground truth":
+            ready.append(run)
+            continue
+        meta = json.loads(expert_path(run["source"]).with_suffix(".json").read_text())
+        got = meta.get("final_return_mean", float("-inf"))
+        if got >= need:
+            ready.append(run)
+            continue
+        key = (run["table"], run["source"])
+        count = reasons.get(key, (0,))[0] + 1
+        reasons[key] = (count, f"{run['table']}: {{n}} run(s) on {run['source']} wait — its bundled expert returns "
+                                f"{got:.1f} < {need:g} (issue 14.1); bundle a stronger one (recipes/train_expert_sac.py "
+                                f"--env {run['source']} --export torchrl_oirl/experts/{run['source']}.pt) or lower the "
+                                f"bar with --expert-floor")
+    return ready, [text.format(n=n) for n, text in reasons.values()]
 
 
 def run_key(run: dict) -> str:
@@ -347,6 +374,9 @@ def main(argv=None) -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--max-runs", type=int, default=0, help="at most this many pending runs now (0: all)")
     p.add_argument("--tables", nargs="*", default=list(TABLES), choices=list(TABLES))
+    p.add_argument("--expert-floor", type=float, default=None, help=(
+        "run a table's oIRL/AIRL runs once their source's bundled expert returns at least this "
+        "(default: each table's own floor, the gait table's Ant 1000 — issue 14.1's target)"))
     p.add_argument("--report", action="store_true", help="only write RESULTS.md from the finished runs")
     p.add_argument("--backfill-sampled", nargs="+", type=Path, default=None, metavar="RUN_DIR", help=(
         "only add the sampled-policy evaluation to the maze records that lack it, from the finished "
@@ -368,6 +398,9 @@ def main(argv=None) -> None:
         return
     if not args.report:
         pending = [r for r in pending_runs(plan(), args.records, run_key) if r["table"] in args.tables]
+        pending, waiting = held_back(pending, args.expert_floor)
+        for reason in waiting:
+            print(reason, flush=True)
         pending = pending[: args.max_runs] if args.max_runs else pending
         print(f"{len(pending)} pending run(s) to do now; {args.workers} at a time", flush=True)
         sources = sorted({r["source"] for r in pending if r["method"] != "ground truth"})

@@ -108,3 +108,21 @@ def test_locomotion_figure_draws_each_methods_curve_with_the_experts_level(tmp_p
     assert f"| HalfCheetah | – (n=0) | 150.00 ± 50.00 (n=2) | – (n=0) | {expert['final_return_mean']:.1f} |" in text
     assert (tmp_path / "locomotion.png").stat().st_size > 0
     assert "oIRL-2,HalfCheetah,0,deterministic policy,100.0" in (tmp_path / "locomotion_per_seed.csv").read_text()
+
+
+def test_runs_wait_for_an_expert_that_reaches_the_tables_floor(tmp_path, monkeypatch):
+    """The gait table's oIRL/AIRL runs wait while the bundled Ant expert is below issue 14.1's 1,000; its
+    ground-truth runs (PPO on the target) and the other tables' runs do not."""
+    def fake_expert(name):
+        (tmp_path / f"{name}.json").write_text(json.dumps({"final_return_mean": 39.1 if name == "Ant" else 0.9}))
+        return tmp_path / f"{name}.pt"
+    monkeypatch.setattr(paper_tables, "expert_path", fake_expert)
+    runs = paper_tables.plan()
+    ready, reasons = paper_tables.held_back(runs)
+    waiting = [r for r in runs if r not in ready]
+    assert waiting and all(r["table"] == "gait" and r["method"] != "ground truth" for r in waiting)
+    assert len(waiting) == 3 * len(paper_tables.METHODS)
+    assert reasons == [f"gait: {len(waiting)} run(s) on Ant wait — its bundled expert returns 39.1 < 1000 (issue 14.1); "
+                       "bundle a stronger one (recipes/train_expert_sac.py --env Ant --export "
+                       "torchrl_oirl/experts/Ant.pt) or lower the bar with --expert-floor"]
+    assert paper_tables.held_back(runs, floor=30.0) == (runs, [])

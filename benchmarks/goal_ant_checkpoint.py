@@ -6,7 +6,8 @@ with the waypoint planner, on Ant-Maze / Ant-Push — to read a long ``recipes/t
         --healthy-reward 1.0 --tasks AntMaze --out results/goal_ant/checkpoint.json
 
 Deterministic policy; ``--episodes`` independent episodes on each env (the evaluation of
-:func:`~torchrl_oirl.experts.waypoint.evaluate_success`); success on AntGoal = the one goal reached.
+:func:`~torchrl_oirl.experts.waypoint.evaluate_success`); success on AntGoal = the one goal reached, or with
+``--goals-per-episode n`` n goals in a row (what a waypoint expert asks of its skill: turn at each waypoint).
 """
 from __future__ import annotations
 
@@ -29,6 +30,9 @@ def main(argv=None) -> dict:
     p.add_argument("--body", default="Ant")
     p.add_argument("--healthy-reward", type=float, default=0.05, help="the run's AntGoal healthy reward")
     p.add_argument("--tasks", nargs="*", default=["AntMaze"], help="composed tasks to evaluate (AntMaze, AntPush)")
+    p.add_argument("--goals-per-episode", type=int, default=1, help=(
+        "success on AntGoal = this many goals reached in a row, each drawn when the last is reached (a waypoint "
+        "expert chains 3-6 of them)"))
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--task-episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=123)
@@ -37,7 +41,7 @@ def main(argv=None) -> dict:
     set_threads(1)
     state = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
     goal_env = f"{body_prefix(args.body)}AntGoal"
-    env = make_training_env(goal_env, 1, num_envs=10, seed=args.seed, goals_per_episode=1,
+    env = make_training_env(goal_env, 1, num_envs=10, seed=args.seed, goals_per_episode=args.goals_per_episode,
                             healthy_reward=args.healthy_reward)
     if state.get("kind") == "sac-expert":  # recipes/train_expert_sac.py --env AntGoal: the arch it stored
         if "arch" not in state:
@@ -50,6 +54,7 @@ def main(argv=None) -> dict:
     actor.eval()
     res = evaluate_success(env, actor, args.episodes, deterministic=True)
     out = {"checkpoint": str(args.checkpoint), "frames": state["frames"], "env": goal_env,
+           "goals_per_episode": args.goals_per_episode,
            "success_rate": res["success_rate"], "length_mean": float(res["lengths"].float().mean()),
            "episodes": args.episodes, "tasks": {}, "commit": git_head(), "command": command_line()}
     for task in args.tasks:

@@ -33,6 +33,8 @@ def main(argv=None) -> dict:
     p.add_argument("--goals-per-episode", type=int, default=1, help=(
         "success on AntGoal = this many goals reached in a row, each drawn when the last is reached (a waypoint "
         "expert chains 3-6 of them)"))
+    p.add_argument("--lookahead", type=float, default=None, help=(
+        "the composed tasks' pure-pursuit distance in metres (default: WaypointPlanner's, 2 on Ant-Maze, 3 on Ant-Push)"))
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--task-episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=123)
@@ -60,10 +62,10 @@ def main(argv=None) -> dict:
     for task in args.tasks:
         name = f"{body_prefix(args.body)}{task}"
         maze = make_training_env(name, 1, num_envs=10, seed=args.seed)
-        r = evaluate_success(maze, WaypointExpert(WaypointPlanner.for_env(maze), actor), args.task_episodes,
+        r = evaluate_success(maze, WaypointExpert(WaypointPlanner.for_env(maze, lookahead=args.lookahead), actor), args.task_episodes,
                              deterministic=True)
         out["tasks"][name] = {"success_rate": r["success_rate"], "length_mean": float(r["lengths"].float().mean()),
-                              "episodes": args.task_episodes}
+                              "episodes": args.task_episodes, "lookahead": args.lookahead}
     print(json.dumps(out, indent=1))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

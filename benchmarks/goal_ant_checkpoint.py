@@ -62,10 +62,10 @@ def main(argv=None) -> dict:
     for task in args.tasks:
         name = f"{body_prefix(args.body)}{task}"
         maze = make_training_env(name, 1, num_envs=10, seed=args.seed)
-        r = evaluate_success(maze, WaypointExpert(WaypointPlanner.for_env(maze, lookahead=args.lookahead), actor), args.task_episodes,
-                             deterministic=True)
+        planner = WaypointPlanner.for_env(maze, lookahead=args.lookahead)
+        r = evaluate_success(maze, WaypointExpert(planner, actor), args.task_episodes, deterministic=True)
         out["tasks"][name] = {"success_rate": r["success_rate"], "length_mean": float(r["lengths"].float().mean()),
-                              "episodes": args.task_episodes, "lookahead": args.lookahead}
+                              "episodes": args.task_episodes, "lookahead": planner.lookahead}
     print(json.dumps(out, indent=1))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

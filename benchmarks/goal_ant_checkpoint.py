@@ -58,14 +58,14 @@ def main(argv=None) -> dict:
     out = {"checkpoint": str(args.checkpoint), "frames": state["frames"], "env": goal_env,
            "goals_per_episode": args.goals_per_episode,
            "success_rate": res["success_rate"], "length_mean": float(res["lengths"].float().mean()),
-           "episodes": args.episodes, "tasks": {}, "commit": git_head(), "command": command_line()}
+           "endings": res["endings"], "episodes": args.episodes, "tasks": {}, "commit": git_head(), "command": command_line()}
     for task in args.tasks:
         name = f"{body_prefix(args.body)}{task}"
         maze = make_training_env(name, 1, num_envs=10, seed=args.seed)
         planner = WaypointPlanner.for_env(maze, lookahead=args.lookahead)
         r = evaluate_success(maze, WaypointExpert(planner, actor), args.task_episodes, deterministic=True)
         out["tasks"][name] = {"success_rate": r["success_rate"], "length_mean": float(r["lengths"].float().mean()),
-                              "episodes": args.task_episodes, "lookahead": planner.lookahead}
+                              "episodes": args.task_episodes, "endings": r["endings"], "lookahead": planner.lookahead}
     print(json.dumps(out, indent=1))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

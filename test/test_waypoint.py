@@ -15,6 +15,7 @@ from torchrl_oirl.experts import load_expert
 from torchrl_oirl.experts.waypoint import (
     WaypointExpert,
     WaypointPlanner,
+    _upside_down,
     evaluate_success,
     grid_route,
     is_waypoint_expert,
@@ -284,5 +285,21 @@ def test_evaluate_success_counts_episodes():
     res = evaluate_success(env, WaypointExpert(WaypointPlanner("AntMaze"), policy), 3)
     assert res["success"].shape == (3,) and res["success_rate"] == 0.0
     assert res["lengths"].tolist() == [5, 5, 5]
+    assert res["endings"] == {"success": 0, "fell": 0, "timed_out_upside_down": 0, "timed_out": 3}
     goal = make_training_env("AntGoal", 1, num_envs=2, seed=0, max_episode_steps=5)
     assert evaluate_success(goal, policy, 2)["success"].tolist() == [False, False]
+
+
+def test_an_upside_down_torso_is_told_from_an_upright_one():
+    """evaluate_success's 'timed_out_upside_down' ending: the torso quaternion turned 180° about x (or y) points
+    its z-axis down, a 60° tilt does not."""
+    env = make_training_env("AntMaze", 1, num_envs=4, seed=0)
+    base = env.base_env
+    while getattr(base, "base_env", None) not in (None, base):
+        base = base.base_env
+    state = env.reset()["sim_state"].clone()
+    at = _state_offset(base.model, mujoco.mjtState.mjSTATE_QPOS)
+    c, s = np.cos(np.pi / 6), np.sin(np.pi / 6)  # half-angles: 60° about x
+    for row, quat in enumerate([(1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0), (c, s, 0, 0)]):
+        state[row, at + 3:at + 7] = torch.tensor(quat, dtype=torch.float64)
+    assert _upside_down(base, state).tolist() == [False, True, True, False]

@@ -71,7 +71,7 @@ from torchrl_oirl.trainers.evaluation import evaluate_policy
 
 __all__ = ["WaypointPlanner", "WaypointExpert", "pure_pursuit", "grid_route", "task_of", "maze_task", "body_prefix",
            "maze_observation_parts", "save_waypoint_expert", "load_waypoint_expert", "is_waypoint_expert", "evaluate_success",
-           "success_fn", "MAZE_TORSO_XY", "MAZE_ANT", "PUSH_BLOCK_XY", "WAYPOINT_FORMAT", "TASKS"]
+           "success_fn", "ENDINGS", "MAZE_TORSO_XY", "MAZE_ANT", "PUSH_BLOCK_XY", "WAYPOINT_FORMAT", "TASKS"]
 
 TASKS = ("AntMaze", "AntPush")
 #: Torso (x, y) in an Ant-Maze / Ant-Push observation.
@@ -511,6 +511,19 @@ def success_fn(env: EnvBase) -> Callable[[torch.Tensor], torch.Tensor]:
     raise TypeError(f"No success definition for {type(base).__name__} (AntGoal, AntMaze and AntPush have one).")
 
 
+#: How an episode of :func:`evaluate_success` ended: at its goal; before the horizon otherwise (the torso left the
+#: healthy range: it fell or jumped); at the horizon upside down (the torso's z-axis pointing down); at the horizon.
+ENDINGS = ("success", "fell", "timed_out_upside_down", "timed_out")
+
+
+def _upside_down(base: MujocoBatchEnv, sim_state: torch.Tensor) -> torch.Tensor:
+    """bool ``[...]``: the torso (the root free joint, ``qpos[0:7]``) has its z-axis pointing down: the world-z
+    component of a unit quaternion ``(w, x, y, z)``'s rotated z-axis is ``1 − 2(x² + y²)``."""
+    at = _state_offset(base.model, mujoco.mjtState.mjSTATE_QPOS)
+    quat = sim_state[..., at + 3:at + 7].double()
+    return (1 - 2 * (quat[..., 1] ** 2 + quat[..., 2] ** 2)) < 0
+
+
 @torch.no_grad()
 def evaluate_success(env: EnvBase, policy, num_episodes: int, *, deterministic: bool = True,
                      max_steps: int = 100_000) -> dict[str, Any]:
@@ -518,8 +531,9 @@ def evaluate_success(env: EnvBase, policy, num_episodes: int, *, deterministic: 
     :func:`~torchrl_oirl.trainers.evaluate_policy`) and judge each by the env's own success
     (:func:`success_fn`, at its last step).
 
-    Returns ``returns``, ``lengths`` (tensors ``[num_episodes]``), ``success`` (bool tensor) and
-    ``success_rate`` (float).
+    Returns ``returns``, ``lengths`` (tensors ``[num_episodes]``), ``success`` (bool tensor),
+    ``success_rate`` (float) and ``endings`` (how many episodes ended each way of :data:`ENDINGS`: where a
+    failing expert fails).
     """
     if not isinstance(base := _base_env(env), MujocoBatchEnv):
         raise TypeError(f"evaluate_success needs one of the library's MuJoCo envs, got {type(base).__name__}.")
@@ -527,6 +541,10 @@ def evaluate_success(env: EnvBase, policy, num_episodes: int, *, deterministic: 
     res = evaluate_policy(env, policy, num_episodes, deterministic=deterministic, max_steps=max_steps,
                           final_key="sim_state")
     success = judge(res["finals"]).reshape(-1).bool()
+    early = res["lengths"] < base.max_episode_steps
+    flipped = _upside_down(base, res["finals"]).reshape(-1)
+    masks = (success, ~success & early, ~success & ~early & flipped, ~success & ~early & ~flipped)
     return {"returns": res["returns"], "lengths": res["lengths"],
-            "success": success, "success_rate": float(success.double().mean())}
+            "success": success, "success_rate": float(success.double().mean()),
+            "endings": {name: int(m.sum()) for name, m in zip(ENDINGS, masks)}}
 

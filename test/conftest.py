@@ -5,6 +5,8 @@ import torch
 
 os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.setdefault("WANDB_SILENT", "true")
+# W&B must not redirect the test process's stdout/stderr (it would swallow pytest's report)
+os.environ.setdefault("WANDB_CONSOLE", "off")
 torch.set_num_threads(1)
 
 

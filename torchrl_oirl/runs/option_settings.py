@@ -7,11 +7,13 @@ paper's literal PPOC (plain policy gradient for π_Ω, ξ = 0.1 on the terminati
 The defaults come from ``benchmarks/option_ablation.py`` (``results/option_ablation/``): β on
 stop-gradient features at step size 1e-6 (so it stays near its initial 0.5, as in PPOC's code, whose β
 step size is 5e-7) and π_Ω entropy 1.0. Every other mechanism tried let one option take all steps
-within ~10k steps on LavaCrossing-M; with these, oIRL K=2 solved LavaCrossing-M and FlowerMaze-R on
-3 of 3 seeds each at 500k steps (the former defaults, :data:`CLIPPED_OPTIONS`: 0 of 1 on LavaCrossing-M),
-the smaller option taking ≥ 10 % of the steps in 4 of those 6 runs (≥ 15 % in 2), and on Ant (K=4)
-three of four options ≥ 10 % (the former defaults: one). With β ≈ 0.5 the options switch often: alive,
-not yet temporally extended.
+within ~10k steps on LavaCrossing-M; with these, oIRL solved LavaCrossing-M and FlowerMaze-R on
+every seed at 500k steps (K=2: 6 of 6, K=4: 6 of 6; the former defaults, :data:`CLIPPED_OPTIONS`: 0 of 1
+on LavaCrossing-M), the smaller K=2 option taking ≥ 15 % of the steps in 2 of those 6 runs, and on Ant
+(K=4, 200k steps) ≥ 2 options ≥ 10 % of the steps on 3 of 3 seeds (the former defaults: 1 of 3). With
+β ≈ 0.5 the options last 2–11 steps: alive, not yet temporally extended (see
+``initial_termination_prob``), and their switches are no more frequent at the mazes' sub-task
+boundaries than chance.
 """
 from __future__ import annotations
 

@@ -73,7 +73,7 @@ TABLES = {
     "gait": {"tasks": {"Ant": ["BigAnt", "AmputatedAnt"]}, "seeds": (0, 1, 2), "gt_seeds": (0, 1),
              "frames": 1_024_000, "gt_frames": 2_000_000, "eval_episodes": 100, "metric": "return", "compile": True,
              # imitating a weak expert measures nothing: these runs wait until the bundled Ant expert reaches
-             # issue 14.1's target (the PPO one returns 39.1; --expert-floor lowers the bar to the best reached)
+             # issue 14.1's target (the SAC one returns 1462.6, the former PPO one 39.1; --expert-floor changes the bar)
              "expert_floor": {"Ant": 1000.0},
              # gaitResults: AIRL / oIRL-2 / oIRL-4 / ground truth, return on the target body
              "paper": {"BigAnt": (-11.6, 4.7, -1.7, 142.9), "AmputatedAnt": (134.3, 122.6, 167.1, 335.4)}},

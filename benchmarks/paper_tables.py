@@ -61,6 +61,9 @@ from torchrl_oirl.experts.waypoint import task_of
 from torchrl_oirl.runs.curves import learning_curve, mean_curve, plot_curve_panels
 from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl
+from torchrl_oirl.runs.common import policy_arch
+from torchrl_oirl.runs.methods import GROUND_TRUTH_ROW, method_name
+from torchrl_oirl.runs.paper_policies import PAPER_POLICY_DIR, save_paper_policy
 from torchrl_oirl.runs.transfer import ground_truth_policy
 
 METHODS = {"AIRL": (1, 0), "oIRL-2": (2, 1), "oIRL-4": (4, 1)}  # name: (K, depth)
@@ -95,6 +98,7 @@ TABLES = {
                    "figure": {"HalfCheetah": "locomotion", "Walker2d": "locomotion", "Ant": "gait"}},
 }
 ROW_NAMES = ("AIRL", "oIRL-2", "oIRL-4", "ground truth")
+BUNDLED_TABLES = ("gait",)  # their final policies ship with the package: recipes/oirl_ant.py evaluates them
 
 
 def plan() -> list[dict]:
@@ -172,19 +176,57 @@ def composed_ground_truth(run: dict, where: Path, episodes: int) -> dict:
 
 def train_policy(run: dict, where: Path):
     """Train (or resume; a finished run only loads) the policy of an oIRL/AIRL or PPO ground-truth run.
-    Returns ``(actor, learning curve)``."""
+    Returns ``(actor, learning curve, arch)`` (``arch``: what rebuilds the actor, for :func:`bundle_policy`)."""
     episodes = TABLES[run["table"]]["eval_episodes"]
     compile = TABLES[run["table"]].get("compile", False)  # the MuJoCo tables' long runs: the faster update
     if run["method"] == "ground truth":
         actor = ground_truth_policy(run["targets"][0], total_frames=run["frames"], seed=run["seed"], run_dir=where,
                                     eval_episodes=min(episodes, 10), progress=False, compile=compile)
-        return actor, []
+        return actor, [], policy_arch(run["targets"][0])
     k, depth = METHODS[run["method"]]
     demos, _, _, _ = expert_demonstrations(run["source"], run["source"], 50, 0)
     out = train_oirl(env_name=run["source"], demos=demos, num_options=k, depth=depth, total_frames=run["frames"],
                      seed=run["seed"], run_dir=where, lookahead_samples=512, eval_every=10,
                      eval_episodes=min(episodes, 10), progress=False, compile=compile)
-    return out["actor"], learning_curve(out["history"], "eval/return_mean")
+    return out["actor"], learning_curve(out["history"], "eval/return_mean"), out["arch"]
+
+
+def bundle_policy(run: dict, actor, arch: dict, record: dict, policies: Path) -> Path | None:
+    """A finished run of a table in :data:`BUNDLED_TABLES`: its final policy as
+    ``policies/<source>/<run>.pt`` (+ ``.json`` with its record's evaluation), which ``recipes/oirl_ant.py``
+    evaluates beside its own rows (:mod:`torchrl_oirl.runs.paper_policies`). Other tables: ``None``."""
+    if run["table"] not in BUNDLED_TABLES:
+        return None
+    gt = run["method"] == "ground truth"
+    row = GROUND_TRUTH_ROW if gt else method_name(*METHODS[run["method"]])
+    trained_on = run["targets"][0] if gt else run["source"]
+    meta = {"run": run_key(run), "table": run["table"], "source": run["source"], "trained_on": trained_on,
+            **{k: record[k] for k in ("evals", "curve_eval_return", "seconds", "compile", "commit", "command")}}
+    return save_paper_policy(policies / run["source"] / f"{run_key(run)}.pt", actor, env_name=trained_on, arch=arch,
+                             row=row, method=run["method"], seed=run["seed"], frames=run["frames"],
+                             evaluate_on=run["targets"] if gt else [run["source"], *run["targets"]], metadata=meta)
+
+
+def bundle_finished(records: Path, run_dir: Path, policies: Path) -> list[str]:
+    """Bundle every finished run of :data:`BUNDLED_TABLES` that has a record and its final checkpoint under
+    ``run_dir`` but no bundled policy yet (runs finished before bundling existed): the checkpoint is loaded,
+    not retrained. Returns the keys bundled."""
+    done = []
+    for run in plan():
+        key = run_key(run)
+        if (run["table"] not in BUNDLED_TABLES or not (records / f"{key}.json").is_file()
+                or (policies / run["source"] / f"{key}.pt").is_file()):
+            continue
+        if not (run_dir / key / "checkpoints" / "latest.pt").is_file():
+            print(f"cannot bundle {key}: no checkpoint under {run_dir / key} (its run directory is gone; rerun it "
+                  f"after moving its record away)")
+            continue
+        actor, _, arch = train_policy(run, run_dir / key)
+        record = json.loads((records / f"{key}.json").read_text())
+        bundle_policy(run, actor, arch, record, policies)
+        done.append(key)
+        print(f"bundled {key}")
+    return done
 
 
 def evaluate_run(run: dict, actor, *, deterministic: bool = True) -> dict:
@@ -202,21 +244,23 @@ def samples_policy(run: dict) -> bool:
     return run["table"] == "maze"
 
 
-def train_one(run: dict, records: Path, run_dir: Path) -> dict:
+def train_one(run: dict, records: Path, run_dir: Path, policies: Path = PAPER_POLICY_DIR) -> dict:
     t0 = time.time()
     where = run_dir / run_key(run)
-    extra = {}
+    extra, actor = {}, None
     if run["method"] == "ground truth" and "body" in run:
         evals = composed_ground_truth(run, where, TABLES[run["table"]]["eval_episodes"])
         curve = []
     else:
-        actor, curve = train_policy(run, where)
+        actor, curve, arch = train_policy(run, where)
         evals = evaluate_run(run, actor)
         if samples_policy(run):
             extra["evals_sampled"] = evaluate_run(run, actor, deterministic=False)
     record = {**run, "evals": evals, **extra, "curve_eval_return": curve, "seconds": time.time() - t0,
               "compile": TABLES[run["table"]].get("compile", False),
               "commit": git_head(), "command": command_line()}
+    if actor is not None:  # before the record: a record means "finished", so its bundle must exist by then
+        bundle_policy(run, actor, arch, record, policies)
     write_json_atomic(records / f"{run_key(run)}.json", record)
     # results/MANIFEST for the default records directory
     append_manifest(records.parent.parent / "MANIFEST", {"benchmark": "paper_tables", "run": run_key(run), "seed": run["seed"],
@@ -381,6 +425,11 @@ def main(argv=None) -> None:
     p.add_argument("--backfill-sampled", nargs="+", type=Path, default=None, metavar="RUN_DIR", help=(
         "only add the sampled-policy evaluation to the maze records that lack it, from the finished "
         "checkpoints under these run directories (the default --run-dir is not searched unless given)"))
+    p.add_argument("--policies", type=Path, default=PAPER_POLICY_DIR, help=(
+        "where the finished gait runs' policies are bundled (<source>/<run>.pt + .json; default: the package's "
+        "torchrl_oirl/paper_policies, which recipes/oirl_ant.py evaluates)"))
+    p.add_argument("--bundle", action="store_true", help=(
+        "only bundle the finished gait runs that have no bundled policy yet, from their checkpoints under --run-dir"))
     p.add_argument("--one", default="", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.backfill_sampled:
@@ -390,7 +439,11 @@ def main(argv=None) -> None:
         return
     if args.one:
         set_threads(1)
-        train_one(json.loads(args.one), args.records, args.run_dir)
+        train_one(json.loads(args.one), args.records, args.run_dir, args.policies)
+        return
+    if args.bundle:
+        set_threads(1)
+        print(f"bundled {len(bundle_finished(args.records, args.run_dir, args.policies))} run(s) into {args.policies}")
         return
     if args.stash:
         stashed = stash_checkpoints(plan(), args.records, run_key, args.run_dir, args.run_cache)
@@ -414,7 +467,8 @@ def main(argv=None) -> None:
         if restored:
             print(f"resuming {len(restored)} run(s) from {args.run_cache}: {', '.join(restored)}", flush=True)
         run_workers(__file__, pending, run_key, workers=args.workers, log_dir=args.run_dir, cwd=ROOT,
-                    extra_args=["--records", str(args.records), "--run-dir", str(args.run_dir)])
+                    extra_args=["--records", str(args.records), "--run-dir", str(args.run_dir),
+                                "--policies", str(args.policies)])
     report(args)
 
 

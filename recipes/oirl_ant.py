@@ -12,7 +12,9 @@ The method, top to bottom, every step reading the one config object (``OIRLTrans
 3. direct policy transfer: each policy, and the expert, on Ant, BigAnt and AmputatedAnt (with
    ``--ground-truth-frames`` / ``--reward-transfer-frames``: PPO on each target's own reward, and a
    fresh policy on the learned reward);
-4. the table, printed and written (``results.json``, ``transfer_table.{txt,csv}``, PNG plots) under
+4. the paper-budget policies bundled for the source body (``torchrl_oirl/paper_policies``, the runs of
+   ``benchmarks/paper_tables.py``'s gait table), evaluated on every body in this run;
+5. the tables, printed and written (``results.json``, ``transfer_table.{txt,csv}``, PNG plots) under
    ``--run-dir``. Rerunning the same command resumes interrupted trainings from their checkpoints.
 
 :func:`build` is the wiring of :func:`torchrl_oirl.runs.oirl.build_oirl` written out with the same
@@ -38,8 +40,8 @@ from torchrl_oirl.runs.experts import resolve_experts
 from torchrl_oirl.runs.methods import method_depth, method_run_dir
 from torchrl_oirl.runs.oirl import make_discriminator, make_option_posterior
 from torchrl_oirl.runs.sweep import sweep_run_dir
-from torchrl_oirl.runs.transfer import (add_expert_row, add_ground_truth_row, add_reward_transfer, evaluate_transfer,
-                                       start_transfer_task, transfer_methods)
+from torchrl_oirl.runs.transfer import (add_expert_row, add_ground_truth_row, add_paper_policy_rows, add_reward_transfer,
+                                       evaluate_transfer, start_transfer_task, transfer_methods)
 from torchrl_oirl.runs.transfer_report import write_transfer_report
 from torchrl_oirl.trainers import DiscriminatorHook, OnPolicyTrainer, OptionDiversityHook, seed_everything
 
@@ -50,12 +52,16 @@ class OIRLTransferConfig(OIRLTrainingConfig):
 
     source_env: str = field(default="Ant", metadata={"help": "env the expert and the learner train on"})
     targets: tuple[str, ...] = field(default=("BigAnt", "AmputatedAnt"), metadata={"help": "transfer envs"})
-    total_frames: int = field(default=61_440, metadata={"help": "environment steps per training run"})
+    total_frames: int = field(default=122_880, metadata={"help": "environment steps per training run (60 iterations: "
+                                                                  "the learners' curves rise within it)"})
     expert: str = field(default="", metadata={"help": "bundled expert name or .pt path (default: the source env's)"})
     reward_transfer_frames: int = field(default=0, metadata={"help": "if > 0: also retrain PPO on the learned reward"})
     ground_truth_frames: int = field(default=0, metadata={"help": "if > 0: the ground-truth row is PPO trained on "
                                                                   "each target's reward (paper: 2M steps)"})
     run_dir: str = field(default="runs/oirl_ant", metadata={"help": "where runs, checkpoints and results go"})
+    compile: bool = field(default=True, metadata={
+        "help": "torch.compile the update's minibatch steps (the main job's default: ~1.8x faster updates on CPU "
+                "after ~10-60 s of compilation; float rounding differs from eager)"})
 
 
 PRESETS = {
@@ -63,7 +69,8 @@ PRESETS = {
     "paper": {"total_frames": 1_024_000, "eval_episodes": 100, "lookahead_samples": 0,
               "reward_transfer_frames": 1_000_000, "ground_truth_frames": 2_000_000},
     # seconds: for tests and CI
-    "smoke": {"total_frames": 2048, "num_demos": 2, "eval_episodes": 2, "lookahead_samples": 64, "options": (1, 2)},
+    "smoke": {"total_frames": 2048, "num_demos": 2, "eval_episodes": 2, "lookahead_samples": 64, "options": (1, 2),
+              "paper_policies": False, "compile": False},
 }
 
 
@@ -127,8 +134,10 @@ def run(cfg: OIRLTransferConfig) -> dict:
     add_expert_row(cfg, task, expert_actor)  # the reference rows
     add_ground_truth_row(cfg, task, root)
     add_reward_transfer(cfg, task, learned, root)
+    # 4. the paper-budget policies bundled for the source body, evaluated here on every body
+    add_paper_policy_rows(cfg, task)
 
-    # 4. the table
+    # 5. the tables
     title = (f"Mean return over {cfg.eval_episodes} episodes, direct policy transfer "
              f"({cfg.total_frames} training steps, AIRL depth {cfg.airl_depth}, oIRL depth {cfg.depth}, seed {cfg.seed})")
     return write_transfer_report(root, cfg, [task], columns=task.envs, title=title, digits=1, t0=t0)

@@ -77,3 +77,27 @@ def test_switch_proximity_against_random_switching():
     assert far["near_fraction"] == 0.0
     with pytest.raises(ValueError, match="must align"):
         switch_proximity([[0, 1]], pos, landmark=(5, 0))
+
+
+@pytest.mark.parametrize("deterministic", [True, False])
+def test_evaluate_on_is_a_function_of_its_seed(deterministic):
+    """Option choices and terminations stay sampled in deterministic mode: evaluate_on seeds them with its own
+    ``seed`` in a forked generator, so a table cell does not depend on what ran before it, and the caller's
+    random stream is untouched."""
+    from torchrl_oirl.runs.common import build_policy, make_training_env
+    from torchrl_oirl.runs.oirl import evaluate_on
+
+    torch.manual_seed(0)
+    actor, _, _ = build_policy(make_training_env("GridWorld", 2, num_envs=2, seed=0), 2, "GridWorld")
+    for p in actor.parameters():
+        p.data.normal_()
+    runs = []
+    for _ in range(3):
+        before = torch.get_rng_state()
+        runs.append(evaluate_on("GridWorld", actor, 4, seed=3, deterministic=deterministic))
+        assert torch.equal(torch.get_rng_state(), before)
+        torch.rand(5)  # the caller's stream moves on between evaluations
+    assert runs[0]["returns"] == runs[1]["returns"] == runs[2]["returns"]
+    assert runs[0]["option_traces"] == runs[2]["option_traces"]
+    other = evaluate_on("GridWorld", actor, 4, seed=4, deterministic=deterministic)
+    assert other["option_traces"] != runs[0]["option_traces"]  # the seed is what the draws come from

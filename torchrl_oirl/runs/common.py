@@ -13,7 +13,7 @@ from torchrl_oirl.modules import make_option_actor_critic
 from torchrl_oirl.provenance import git_commit
 from torchrl_oirl.trainers import OnPolicyConfig
 
-__all__ = ["FamilyDefaults", "env_family", "family_defaults", "make_training_env", "build_policy",
+__all__ = ["FamilyDefaults", "env_family", "family_defaults", "make_training_env", "build_policy", "policy_arch",
            "trainer_config", "git_commit", "make_collector_fn"]
 
 
@@ -52,13 +52,20 @@ def make_training_env(env_name: str, num_options: int, num_envs: int = 1, seed: 
     return make_option_env(make_env(env_name, num_envs=num_envs, seed=seed, **params), num_options)
 
 
-def build_policy(env: EnvBase, num_options: int, env_name: str, **overrides):
-    """Actor and critic with the family's architecture; returns ``(actor, critic, arch)``."""
+def policy_arch(env_name: str, **overrides) -> dict[str, Any]:
+    """The :func:`make_option_actor_critic` keyword arguments of ``env_name``'s family (``overrides`` on top):
+    what :func:`build_policy` builds, and what an exported policy records to be rebuilt."""
     d = family_defaults(env_name)
     arch: dict[str, Any] = {"num_cells": (64, 64), "normalize_observations": d.normalize_observations}
     if d.distribution != "categorical":
         arch["distribution"] = d.distribution
     arch.update(overrides)
+    return arch
+
+
+def build_policy(env: EnvBase, num_options: int, env_name: str, **overrides):
+    """Actor and critic with the family's architecture; returns ``(actor, critic, arch)``."""
+    arch = policy_arch(env_name, **overrides)
     actor, critic = make_option_actor_critic(env, num_options, **arch)
     return actor, critic, arch
 

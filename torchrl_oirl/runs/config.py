@@ -62,6 +62,9 @@ class OIRLTrainingConfig:
         "help": "torch.compile the update's minibatch steps (~2x faster updates on CPU, after ~10-60 s of "
                 "compilation; float rounding differs from eager)"})
     progress: bool = field(default=True, metadata={"help": "progress bars"})
+    paper_policies: bool = field(default=True, metadata={
+        "help": "also evaluate the paper-budget policies bundled for the source env (torchrl_oirl/paper_policies) "
+                "and print their table beside this run's rows"})
 
     def validate(self) -> None:
         """:func:`validate_training_fields` (``ValueError``); a recipe's config extends it with its own checks."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+import torch
 from torchrl.envs import EnvBase
 
 from torchrl_oirl.data import cached_demonstrations
@@ -171,14 +172,23 @@ def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: b
     (:func:`~torchrl_oirl.trainers.option_stats.option_cell_counts`) and whether switches fall within 2 cells
     of the sub-task boundary (:func:`subtask_landmark`, :func:`~torchrl_oirl.trainers.option_stats.switch_proximity`);
     on Ant-Maze / Ant-Push with K > 1 ``option_paths``: the torso's path and the option along it, for the
-    first episodes (:func:`~torchrl_oirl.runs.option_maps.plot_option_paths`)."""
+    first episodes (:func:`~torchrl_oirl.runs.option_maps.plot_option_paths`).
+
+    A pure function of ``(actor, env_name, episodes, seed, deterministic)``: the env is seeded with ``seed``
+    and so is the policy's sampling (option choices and terminations, which stay sampled in deterministic
+    mode — :class:`~torchrl_oirl.modules.OptionActor`), in a forked RNG that leaves the caller's as it was."""
     env = make_training_env(env_name, actor.num_options, num_envs=min(episodes, 10), seed=seed)
     landmark = subtask_landmark(env_name) if actor.num_options > 1 else None
     judge = _goal_test(env)
     ant_paths = actor.num_options > 1 and maze_task(env_name) is not None
     trace_key = "sim_state" if landmark is not None else "observation" if ant_paths else None
-    res = evaluate_policy(env, actor, episodes, deterministic=deterministic, return_options=True,
-                          trace_key=trace_key, final_key="sim_state" if judge is not None else None)
+    # the policy's own draws (options, terminations; with deterministic=False the actions) from a generator
+    # seeded by ``seed`` too, not the caller's: the same (policy, env, seed) gives the same episodes
+    # wherever it is evaluated, and the caller's random stream is left as it was
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        res = evaluate_policy(env, actor, episodes, deterministic=deterministic, return_options=True,
+                              trace_key=trace_key, final_key="sim_state" if judge is not None else None)
     env.close()
     out = {"mean": float(res["returns"].mean()), "std": float(res["returns"].std(unbiased=False)),
            "episodes": episodes, "returns": res["returns"].tolist(),

@@ -37,6 +37,8 @@ class TransferTask:
         histories: each method's training history (learning curves).
         traces: each method's option traces on the last env (option-usage plot).
         reward_transfer: ``reward_transfer[method][target]``, PPO on the target with the learned reward.
+        paper_policies: ``paper_policies[row][env]``, the bundled paper-budget policies evaluated in this run
+            (:func:`~torchrl_oirl.runs.paper_policies.paper_policy_rows`; empty when none is bundled).
     """
 
     source: str
@@ -47,6 +49,7 @@ class TransferTask:
     histories: dict[str, list[dict]] = field(default_factory=dict)
     traces: dict[str, list[list[int]]] = field(default_factory=dict)
     reward_transfer: dict[str, dict[str, dict]] = field(default_factory=dict)
+    paper_policies: dict[str, dict[str, dict]] = field(default_factory=dict)
 
     @classmethod
     def from_demonstrations(cls, source: str, targets: Sequence[str], expert_meta: dict,
@@ -73,4 +76,5 @@ class TransferTask:
     def record(self) -> dict[str, Any]:
         """The task's entry of ``results.json``."""
         return {"source": self.source, "targets": self.targets, "expert": self.expert, "demos": self.demos,
-                "reward_transfer": self.reward_transfer, "direct_transfer": self.values}
+                "reward_transfer": self.reward_transfer, "direct_transfer": self.values,
+                "paper_policies": self.paper_policies}

@@ -9,7 +9,8 @@ One *task* is a source env with an expert and the target envs a policy is transf
       target (direct policy transfer, :func:`evaluate_transfer`), logging the returns
     → the expert itself on every env (:func:`add_expert_row`), optionally PPO trained on each target's
       ground-truth reward (:func:`add_ground_truth_row`), optionally reward transfer, a fresh policy on
-      the learned reward (:func:`add_reward_transfer`)
+      the learned reward (:func:`add_reward_transfer`), and the paper-budget policies bundled for the
+      source env (:func:`add_paper_policy_rows`)
 
 and returns a :class:`~torchrl_oirl.runs.task.TransferTask`, which
 :func:`~torchrl_oirl.runs.transfer_report.write_transfer_report` turns into the paper's table.
@@ -39,6 +40,7 @@ from torchrl_oirl.runs.logs import log_metrics, log_plots, log_table
 from torchrl_oirl.runs.methods import EXPERT_ROW, GROUND_TRUTH_ROW, method_depth, method_name, method_run_dir
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl, train_on_learned_reward
 from torchrl_oirl.runs.option_settings import option_settings_from
+from torchrl_oirl.runs.paper_policies import bundled_paper_policies, paper_policy_rows
 from torchrl_oirl.runs.sweep import sweep_run_dir
 from torchrl_oirl.runs.task import TransferTask, cell_stats
 from torchrl_oirl.runs.transfer_report import option_usage_table, write_transfer_report
@@ -49,7 +51,7 @@ __all__ = ["OIRLTrainingConfig", "TRAIN_FIELDS", "MissingExpertError", "method_n
            "validate_training_fields", "resolve_experts", "train_and_evaluate", "train_ground_truth", "ground_truth_policy",
            "run_transfer_task", "run_recipe", "write_transfer_report", "log_metrics", "log_plots", "log_table",
            "recipe_command", "sweep_run_dir", "option_usage_table", "TransferTask", "oirl_kwargs",
-           "evaluate_transfer", "add_expert_row", "add_ground_truth_row", "add_reward_transfer",
+           "evaluate_transfer", "add_expert_row", "add_ground_truth_row", "add_reward_transfer", "add_paper_policy_rows",
            "start_transfer_task", "transfer_methods"]
 
 
@@ -165,6 +167,19 @@ def add_reward_transfer(cfg, task: TransferTask, learned: dict[str, tuple[Any, A
                 eval_episodes=cfg.eval_episodes, progress=cfg.progress, logger=cfg.logger)
 
 
+def add_paper_policy_rows(cfg, task: TransferTask) -> None:
+    """If ``cfg.paper_policies``: every paper-budget policy bundled for ``task.source``
+    (:mod:`~torchrl_oirl.runs.paper_policies`) on each env of ``task`` it is meant for, ``cfg.eval_episodes``
+    episodes each, into ``task.paper_policies`` (mean ± std over the bundled seeds)."""
+    if not getattr(cfg, "paper_policies", False):
+        return
+    found = bundled_paper_policies(task.source)
+    if not found:
+        return
+    print(f"[{task.source}] the {len(found)} bundled paper-budget policies on {', '.join(task.envs)}")
+    task.paper_policies = paper_policy_rows(task.source, task.envs, cfg.eval_episodes, cfg.seed + 1)
+
+
 def start_transfer_task(cfg, *, source_env: str, targets: Sequence[str], expert: str):
     """The transfer loop's first step: ``cfg.num_demos`` demonstrations of ``expert`` on ``source_env``
     (cached, seed ``cfg.seed``) and the :class:`~torchrl_oirl.runs.task.TransferTask` they open.
@@ -206,4 +221,5 @@ def run_transfer_task(cfg, *, source_env: str, targets: Sequence[str], expert: s
     add_expert_row(cfg, task, expert_actor)
     add_ground_truth_row(cfg, task, root)
     add_reward_transfer(cfg, task, learned, root)
+    add_paper_policy_rows(cfg, task)
     return task

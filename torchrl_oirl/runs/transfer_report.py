@@ -1,6 +1,6 @@
 """The transfer recipes' report: one or more :class:`~torchrl_oirl.runs.task.TransferTask` as the
-paper's table (rows: methods, columns: the envs a recipe names), the option-usage and
-reward-transfer tables, ``transfer_table.{txt,csv}``, PNG plots and ``results.json``."""
+paper's table (rows: methods, columns: the envs a recipe names), the option-usage,
+reward-transfer and bundled paper-budget policies' tables, ``transfer_table.{txt,csv}``, PNG plots and ``results.json``."""
 from __future__ import annotations
 
 import time
@@ -24,7 +24,7 @@ from torchrl_oirl.runs.report import (
 )
 from torchrl_oirl.runs.task import TransferTask
 
-__all__ = ["write_transfer_report", "option_usage_table"]
+__all__ = ["write_transfer_report", "option_usage_table", "paper_policy_table"]
 
 
 def _cell(v: dict, digits: int) -> str:
@@ -34,6 +34,26 @@ def _cell(v: dict, digits: int) -> str:
 def _usage_cell(stats: dict) -> str:
     shares = "/".join(f"{100 * x:.0f}" for x in stats["option_share"])
     return f"{shares} % · {stats['switches_per_episode']:.1f} sw"
+
+
+def paper_policy_table(tasks: Sequence[TransferTask], columns: Sequence[str], digits: int = 1) -> str:
+    """The bundled paper-budget policies' table (:attr:`TransferTask.paper_policies`), or "" if none:
+    mean ± std over seeds of each seed's mean return, the number of seeds in brackets."""
+    rows: dict[str, dict[str, str]] = {}
+    frames, episodes = set(), set()
+    for task in tasks:
+        for row, cells in task.paper_policies.items():
+            for env, v in cells.items():
+                if env in columns:
+                    rows.setdefault(row, {})[env] = f"{_cell(v, digits)} ({len(v['seeds'])})"
+                    frames.update(v["frames"])
+                    episodes.add(v["episodes"])
+    if not rows:
+        return ""
+    steps = " / ".join(f"{f:,}" for f in sorted(frames))
+    return format_table(rows, columns, f"Paper-budget policies bundled in torchrl_oirl/paper_policies ({steps} training "
+                                       f"steps), evaluated in this run: mean ± std over seeds (n) of each seed's mean "
+                                       f"return over {'/'.join(map(str, sorted(episodes)))} episodes")
 
 
 def option_usage_table(tasks: Sequence[TransferTask], columns: Sequence[str]) -> dict[str, dict[str, str]]:
@@ -79,7 +99,8 @@ def write_transfer_report(root: str | Path, cfg, tasks: Sequence[TransferTask], 
     usage = option_usage_table(tasks, columns)
     usage_text = format_table(usage, columns, "Option usage in those episodes: % of steps per option, switches "
                                               "per episode") if usage else ""
-    body = "\n\n".join(t for t in (text, usage_text, rt_text) if t)
+    paper_text = paper_policy_table(tasks, columns, digits)
+    body = "\n\n".join(t for t in (text, usage_text, rt_text, paper_text) if t)
     print("\n" + body)
     write_table_csv(root / "transfer_table.csv", table, columns)
     write_text(root / "transfer_table.txt", body + "\n")
@@ -113,6 +134,7 @@ def write_transfer_report(root: str | Path, cfg, tasks: Sequence[TransferTask], 
         "direct_transfer": {row: {env: {"mean": m, "std": s} for env, (m, s) in cells.items()}
                             for row, cells in values.items()},
         "table": text, "option_usage_table": usage_text, "reward_transfer_table": rt_text,
+        "paper_policy_table": paper_text,
     }
     if len(tasks) == 1:  # one task: its records at the top level too (the layout of oirl_ant's results.json)
         result.update({"expert": tasks[0].expert, "demos": tasks[0].demos, "reward_transfer": tasks[0].reward_transfer})

@@ -1,0 +1,107 @@
+"""Bundled paper-budget policies: bundled by the paper-table driver, read back and evaluated by the main job."""
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from torchrl_oirl.runs.common import build_policy, make_training_env
+from torchrl_oirl.runs.methods import GROUND_TRUTH_ROW
+from torchrl_oirl.runs.oirl import evaluate_on
+from torchrl_oirl.runs.paper_policies import bundled_paper_policies, paper_policy_rows, save_paper_policy
+from torchrl_oirl.runs.task import TransferTask
+from torchrl_oirl.runs.transfer import add_paper_policy_rows
+from torchrl_oirl.runs.transfer_report import paper_policy_table
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = "GridWorld"
+
+
+def _paper_tables():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    spec = importlib.util.spec_from_file_location("paper_tables_for_policies", ROOT / "benchmarks" / "paper_tables.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _actor(k: int, seed: int):
+    torch.manual_seed(seed)
+    actor, _, arch = build_policy(make_training_env(ENV, k, num_envs=2, seed=0), k, ENV)
+    for p in actor.parameters():  # off the init, so that seeds differ and a reload is checked for real
+        p.data.normal_()
+    return actor, arch
+
+
+def _record():
+    return {"evals": {}, "curve_eval_return": [], "seconds": 1.0, "compile": False, "commit": "abc", "command": "x"}
+
+
+def test_driver_bundles_and_the_main_job_reads_back(tmp_path):
+    paper_tables = _paper_tables()
+    actors = {}
+    for method, k in (("oIRL-2", 2), ("AIRL", 1)):
+        for seed in (0, 1):
+            run = {"table": "gait", "method": method, "source": ENV, "targets": [ENV], "seed": seed, "frames": 2048}
+            actor, arch = _actor(k, 10 * k + seed)
+            path = paper_tables.bundle_policy(run, actor, arch, _record(), tmp_path)
+            assert path == tmp_path / ENV / f"{paper_tables.run_key(run)}.pt" and path.with_suffix(".json").is_file()
+            actors[method, seed] = actor
+    gt = {"table": "gait", "method": "ground truth", "source": ENV, "targets": [ENV], "seed": 0, "frames": 4096}
+    paper_tables.bundle_policy(gt, _actor(1, 99)[0], _actor(1, 99)[1], _record(), tmp_path)
+    maze = {"table": "maze", "method": "AIRL", "source": ENV, "targets": [ENV], "seed": 0, "frames": 2048}
+    assert paper_tables.bundle_policy(maze, *_actor(1, 5), _record(), tmp_path) is None  # only the gait table ships
+
+    assert len(bundled_paper_policies(ENV, tmp_path)) == 5
+    rows = paper_policy_rows(ENV, [ENV], episodes=3, seed=7, directory=tmp_path)
+    assert list(rows) == ["AIRL (K=1, depth 0)", "oIRL (K=2, depth 1)", GROUND_TRUTH_ROW]
+    cell = rows["oIRL (K=2, depth 1)"][ENV]
+    assert cell["seeds"] == [0, 1] and cell["frames"] == [2048] and cell["episodes"] == 3
+    # each seed's figure is its own policy's, reloaded: the same episodes as the actor that was bundled
+    expected = [evaluate_on(ENV, actors["oIRL-2", s], 3, seed=7)["mean"] for s in (0, 1)]
+    assert cell["per_seed"] == pytest.approx(expected)
+    assert cell["mean"] == pytest.approx(sum(expected) / 2)
+    assert cell["std"] == pytest.approx(abs(expected[0] - expected[1]) / 2)
+    assert rows[GROUND_TRUTH_ROW][ENV]["seeds"] == [0] and rows[GROUND_TRUTH_ROW][ENV]["std"] == 0.0
+    assert paper_policy_rows(ENV, ["Ant"], episodes=1, seed=0, directory=tmp_path) == {}  # not meant for Ant
+
+
+def test_main_job_prints_the_bundled_table(tmp_path, monkeypatch):
+    import torchrl_oirl.runs.paper_policies as pp
+
+    actor, arch = _actor(2, 3)
+    save_paper_policy(tmp_path / ENV / "a.pt", actor, env_name=ENV, arch=arch, row="oIRL (K=2, depth 1)",
+                      method="oIRL-2", seed=4, frames=1_024_000, evaluate_on=[ENV], metadata={})
+    monkeypatch.setattr(pp, "PAPER_POLICY_DIR", tmp_path)
+    task = TransferTask(ENV, [])
+
+    class Cfg:
+        paper_policies, eval_episodes, seed = False, 2, 0
+
+    add_paper_policy_rows(Cfg, task)
+    assert task.paper_policies == {}  # switched off: nothing evaluated
+    Cfg.paper_policies = True
+    add_paper_policy_rows(Cfg, task)
+    assert task.paper_policies["oIRL (K=2, depth 1)"][ENV]["seeds"] == [4]
+    text = paper_policy_table([task], [ENV])
+    assert "1,024,000 training steps" in text and "(1)" in text and "over 2 episodes" in text
+    assert task.record()["paper_policies"] == task.paper_policies
+    assert paper_policy_table([TransferTask(ENV, [])], [ENV]) == ""
+
+
+def test_bad_bundle_names_the_file_and_the_fix(tmp_path):
+    actor, arch = _actor(1, 0)
+    path = save_paper_policy(tmp_path / ENV / "p.pt", actor, env_name=ENV, arch=arch, row="AIRL (K=1, depth 0)",
+                             method="AIRL", seed=0, frames=1, evaluate_on=[ENV], metadata={})
+    meta = json.loads(path.with_suffix(".json").read_text())
+    del meta["evaluate_on"]
+    path.with_suffix(".json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"lacks \['evaluate_on'\].*--bundle"):
+        bundled_paper_policies(ENV, tmp_path)
+    path.with_suffix(".json").write_text("{not json")
+    with pytest.raises(ValueError, match="no readable metadata.*--bundle"):
+        bundled_paper_policies(ENV, tmp_path)

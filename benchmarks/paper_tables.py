@@ -63,7 +63,7 @@ from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl
 from torchrl_oirl.runs.common import policy_arch
 from torchrl_oirl.runs.methods import GROUND_TRUTH_ROW, method_name
-from torchrl_oirl.runs.paper_policies import PAPER_POLICY_DIR, save_paper_policy
+from torchrl_oirl.runs.paper_policies import PAPER_POLICY_DIR, reward_path, save_paper_policy
 from torchrl_oirl.runs.transfer import ground_truth_policy
 
 METHODS = {"AIRL": (1, 0), "oIRL-2": (2, 1), "oIRL-4": (4, 1)}  # name: (K, depth)
@@ -176,25 +176,27 @@ def composed_ground_truth(run: dict, where: Path, episodes: int) -> dict:
 
 def train_policy(run: dict, where: Path):
     """Train (or resume; a finished run only loads) the policy of an oIRL/AIRL or PPO ground-truth run.
-    Returns ``(actor, learning curve, arch)`` (``arch``: what rebuilds the actor, for :func:`bundle_policy`)."""
+    Returns ``(actor, learning curve, arch, discriminator)`` (``arch``: what rebuilds the actor, for
+    :func:`bundle_policy`; ``discriminator``: the learned reward, ``None`` for ground truth)."""
     episodes = TABLES[run["table"]]["eval_episodes"]
     compile = TABLES[run["table"]].get("compile", False)  # the MuJoCo tables' long runs: the faster update
     if run["method"] == "ground truth":
         actor = ground_truth_policy(run["targets"][0], total_frames=run["frames"], seed=run["seed"], run_dir=where,
                                     eval_episodes=min(episodes, 10), progress=False, compile=compile)
-        return actor, [], policy_arch(run["targets"][0])
+        return actor, [], policy_arch(run["targets"][0]), None
     k, depth = METHODS[run["method"]]
     demos, _, _, _ = expert_demonstrations(run["source"], run["source"], 50, 0)
     out = train_oirl(env_name=run["source"], demos=demos, num_options=k, depth=depth, total_frames=run["frames"],
                      seed=run["seed"], run_dir=where, lookahead_samples=512, eval_every=10,
                      eval_episodes=min(episodes, 10), progress=False, compile=compile)
-    return out["actor"], learning_curve(out["history"], "eval/return_mean"), out["arch"]
+    return out["actor"], learning_curve(out["history"], "eval/return_mean"), out["arch"], out["discriminator"]
 
 
-def bundle_policy(run: dict, actor, arch: dict, record: dict, policies: Path) -> Path | None:
+def bundle_policy(run: dict, actor, arch: dict, record: dict, policies: Path, discriminator=None) -> Path | None:
     """A finished run of a table in :data:`BUNDLED_TABLES`: its final policy as
     ``policies/<source>/<run>.pt`` (+ ``.json`` with its record's evaluation), which ``recipes/oirl_ant.py``
-    evaluates beside its own rows (:mod:`torchrl_oirl.runs.paper_policies`). Other tables: ``None``."""
+    evaluates beside its own rows, and an oIRL/AIRL run's learned reward under ``rewards/``
+    (:mod:`torchrl_oirl.runs.paper_policies`). Other tables: ``None``."""
     if run["table"] not in BUNDLED_TABLES:
         return None
     gt = run["method"] == "ground truth"
@@ -204,26 +206,28 @@ def bundle_policy(run: dict, actor, arch: dict, record: dict, policies: Path) ->
             **{k: record[k] for k in ("evals", "curve_eval_return", "seconds", "compile", "commit", "command")}}
     return save_paper_policy(policies / run["source"] / f"{run_key(run)}.pt", actor, env_name=trained_on, arch=arch,
                              row=row, method=run["method"], seed=run["seed"], frames=run["frames"],
-                             evaluate_on=run["targets"] if gt else [run["source"], *run["targets"]], metadata=meta)
+                             evaluate_on=run["targets"] if gt else [run["source"], *run["targets"]], metadata=meta,
+                             discriminator=discriminator)
 
 
 def bundle_finished(records: Path, run_dir: Path, policies: Path) -> list[str]:
     """Bundle every finished run of :data:`BUNDLED_TABLES` that has a record and its final checkpoint under
-    ``run_dir`` but no bundled policy yet (runs finished before bundling existed): the checkpoint is loaded,
-    not retrained. Returns the keys bundled."""
+    ``run_dir`` but no bundled policy yet, or an oIRL/AIRL one without its learned reward (runs finished before
+    bundling existed): the checkpoint is loaded, not retrained. Returns the keys bundled."""
     done = []
     for run in plan():
         key = run_key(run)
-        if (run["table"] not in BUNDLED_TABLES or not (records / f"{key}.json").is_file()
-                or (policies / run["source"] / f"{key}.pt").is_file()):
+        bundled = policies / run["source"] / f"{key}.pt"
+        complete = bundled.is_file() and (run["method"] == "ground truth" or reward_path(bundled).is_file())
+        if run["table"] not in BUNDLED_TABLES or not (records / f"{key}.json").is_file() or complete:
             continue
         if not (run_dir / key / "checkpoints" / "latest.pt").is_file():
             print(f"cannot bundle {key}: no checkpoint under {run_dir / key} (its run directory is gone; rerun it "
                   f"after moving its record away)")
             continue
-        actor, _, arch = train_policy(run, run_dir / key)
+        actor, _, arch, disc = train_policy(run, run_dir / key)
         record = json.loads((records / f"{key}.json").read_text())
-        bundle_policy(run, actor, arch, record, policies)
+        bundle_policy(run, actor, arch, record, policies, disc)
         done.append(key)
         print(f"bundled {key}")
     return done
@@ -252,7 +256,7 @@ def train_one(run: dict, records: Path, run_dir: Path, policies: Path = PAPER_PO
         evals = composed_ground_truth(run, where, TABLES[run["table"]]["eval_episodes"])
         curve = []
     else:
-        actor, curve, arch = train_policy(run, where)
+        actor, curve, arch, disc = train_policy(run, where)
         evals = evaluate_run(run, actor)
         if samples_policy(run):
             extra["evals_sampled"] = evaluate_run(run, actor, deterministic=False)
@@ -260,7 +264,7 @@ def train_one(run: dict, records: Path, run_dir: Path, policies: Path = PAPER_PO
               "compile": TABLES[run["table"]].get("compile", False),
               "commit": git_head(), "command": command_line()}
     if actor is not None:  # before the record: a record means "finished", so its bundle must exist by then
-        bundle_policy(run, actor, arch, record, policies)
+        bundle_policy(run, actor, arch, record, policies, disc)
     write_json_atomic(records / f"{run_key(run)}.json", record)
     # results/MANIFEST for the default records directory
     append_manifest(records.parent.parent / "MANIFEST", {"benchmark": "paper_tables", "run": run_key(run), "seed": run["seed"],
@@ -311,7 +315,7 @@ def backfill_sampled(records: Path, run_dirs: list[Path]) -> None:
             print(f"{path.stem}: no checkpoint under {', '.join(map(str, run_dirs))}; left as it is")
             continue
         run = {k: record[k] for k in ("table", "method", "source", "targets", "seed", "frames")}
-        actor, _ = train_policy(run, where)
+        actor = train_policy(run, where)[0]
         record["evals_sampled"] = evaluate_run(run, actor, deterministic=False)
         record["evals_sampled_commit"] = git_head()
         record["evals_sampled_command"] = command_line()

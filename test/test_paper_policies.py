@@ -105,3 +105,31 @@ def test_bad_bundle_names_the_file_and_the_fix(tmp_path):
     path.with_suffix(".json").write_text("{not json")
     with pytest.raises(ValueError, match="no readable metadata.*--bundle"):
         bundled_paper_policies(ENV, tmp_path)
+
+
+def test_learned_reward_is_bundled_beside_the_policy(tmp_path):
+    from torchrl_oirl.runs.oirl import make_discriminator
+    from torchrl_oirl.runs.paper_policies import load_paper_reward, reward_path
+
+    paper_tables = _paper_tables()
+    actor, arch = _actor(2, 1)
+    env = make_training_env(ENV, 2, num_envs=2, seed=0)
+    disc = make_discriminator(ENV, env, 2, actor)
+    for p in disc.parameters():
+        p.data.normal_()
+    run = {"table": "gait", "method": "oIRL-2", "source": ENV, "targets": [ENV], "seed": 0, "frames": 2048}
+    path = paper_tables.bundle_policy(run, actor, arch, _record(), tmp_path, disc)
+    assert reward_path(path).is_file() and json.loads(path.with_suffix(".json").read_text())["reward"] is True
+    assert len(bundled_paper_policies(ENV, tmp_path)) == 1  # the reward file is not read as a policy
+    loaded_actor, loaded = load_paper_reward(path)
+    td = env.reset()
+    obs = td["observation"].float()
+    for (n, a), (_, b) in zip(disc.state_dict().items(), loaded.state_dict().items()):
+        assert torch.equal(a, b), n
+    assert torch.equal(loaded.reward(obs), disc.reward(obs))  # g_ω(s): the reward a transfer retrains on
+    assert loaded_actor.num_options == 2 and not loaded.training
+
+    gt = {"table": "gait", "method": "ground truth", "source": ENV, "targets": [ENV], "seed": 0, "frames": 2048}
+    gt_path = paper_tables.bundle_policy(gt, *_actor(1, 2), _record(), tmp_path)
+    with pytest.raises(FileNotFoundError, match="no bundled learned reward.*--bundle"):
+        load_paper_reward(gt_path)

@@ -4,7 +4,9 @@
 steps; ground truth: PPO 2M steps on each target) and bundles each finished run's final policy as
 ``torchrl_oirl/paper_policies/<source>/<run>.pt`` with its ``.json`` (method, seed, frames, the envs it is
 evaluated on, command, commit and the run's own evaluation) — written by :func:`save_paper_policy`, the
-experts' format (:func:`~torchrl_oirl.experts.save_expert`, loaded with ``weights_only=True``).
+experts' format (:func:`~torchrl_oirl.experts.save_expert`, loaded with ``weights_only=True``); the oIRL/AIRL
+runs' learned reward (the per-option discriminator: g_ω, h_ω) beside it as ``<source>/rewards/<run>.pt``, for
+reward transfer (:func:`load_paper_reward`, then :func:`~torchrl_oirl.runs.oirl.train_on_learned_reward`).
 
 ``recipes/oirl_ant.py`` evaluates every bundled policy of its source env on the source and target bodies in
 the same run (:func:`paper_policy_rows`) and prints them beside its own small-budget rows, so one command
@@ -21,10 +23,11 @@ import torch
 from torchrl_oirl.experts import load_expert, save_expert
 from torchrl_oirl.runs.common import make_training_env
 from torchrl_oirl.runs.methods import GROUND_TRUTH_ROW
-from torchrl_oirl.runs.oirl import evaluate_on
+from torchrl_oirl.data.demos import atomic_file
+from torchrl_oirl.runs.oirl import evaluate_on, make_discriminator
 
 __all__ = ["PAPER_POLICY_DIR", "save_paper_policy", "bundled_paper_policies", "load_paper_policy",
-           "paper_policy_rows"]
+           "load_paper_reward", "reward_path", "paper_policy_rows"]
 
 PAPER_POLICY_DIR = Path(__file__).resolve().parent.parent / "paper_policies"
 """``<source env>/<run>.pt`` + ``.json`` per bundled policy (package data)."""
@@ -32,12 +35,27 @@ PAPER_POLICY_DIR = Path(__file__).resolve().parent.parent / "paper_policies"
 _REQUIRED = ("method", "row", "seed", "frames", "evaluate_on")
 
 
+def reward_path(policy_path: str | Path) -> Path:
+    """Where the learned reward of the bundled policy ``policy_path`` lies: ``rewards/<name>.pt`` beside it."""
+    policy_path = Path(policy_path)
+    return policy_path.parent / "rewards" / policy_path.name
+
+
 def save_paper_policy(path: str | Path, actor, *, env_name: str, arch: dict[str, Any], row: str, method: str,
-                      seed: int, frames: int, evaluate_on: Sequence[str], metadata: dict[str, Any]) -> Path:
+                      seed: int, frames: int, evaluate_on: Sequence[str], metadata: dict[str, Any],
+                      discriminator=None) -> Path:
     """Bundle one finished run's ``actor`` (trained on ``env_name``) at ``path``: ``row`` is its table row's
-    name (e.g. ``AIRL (K=1, depth 0)``), ``evaluate_on`` the envs the main job runs it on."""
+    name (e.g. ``AIRL (K=1, depth 0)``), ``evaluate_on`` the envs the main job runs it on; with ``discriminator``
+    (an oIRL/AIRL run's) also its learned reward at :func:`reward_path`."""
     meta = {**metadata, "row": row, "method": method, "seed": int(seed), "frames": int(frames),
-            "evaluate_on": list(evaluate_on)}
+            "evaluate_on": list(evaluate_on), "reward": discriminator is not None}
+    if discriminator is not None:  # first: a policy whose metadata says "reward" always has it
+        target = reward_path(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_file(target) as tmp:
+            torch.save({"env": env_name, "num_options": actor.num_options,
+                        "discriminator": {k: v.detach().cpu().clone() for k, v in discriminator.state_dict().items()}},
+                       tmp)
     return save_expert(path, actor, env_name=env_name, arch=arch, metadata=meta)
 
 
@@ -70,6 +88,22 @@ def load_paper_policy(path: str | Path):
     actor, _ = load_expert(path, make_training_env(blob["env"], blob["num_options"], num_envs=1),
                            env_name=blob["env"])
     return actor
+
+
+def load_paper_reward(path: str | Path):
+    """``(actor, discriminator)`` of the bundled oIRL/AIRL policy ``path``: the policy (its option selector
+    weighs the per-option rewards) and its learned reward, rebuilt on the env it was trained on — what
+    :func:`~torchrl_oirl.runs.oirl.train_on_learned_reward` takes for reward transfer."""
+    target = reward_path(path)
+    if not target.is_file():
+        raise FileNotFoundError(f"{path} has no bundled learned reward ({target}): only oIRL/AIRL runs bundle one; "
+                                f"re-bundle it (benchmarks/paper_tables.py --bundle) from its run directory.")
+    blob = torch.load(target, map_location="cpu", weights_only=True)
+    actor = load_paper_policy(path)
+    env = make_training_env(blob["env"], blob["num_options"], num_envs=1)
+    disc = make_discriminator(blob["env"], env, blob["num_options"], actor)
+    disc.load_state_dict(blob["discriminator"])
+    return actor, disc.eval()
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:

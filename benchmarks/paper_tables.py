@@ -60,10 +60,10 @@ from torchrl_oirl.experts.store import expert_path
 from torchrl_oirl.experts.waypoint import task_of
 from torchrl_oirl.runs.curves import learning_curve, mean_curve, plot_curve_panels
 from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
-from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl
+from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl, train_on_learned_reward
 from torchrl_oirl.runs.common import policy_arch
 from torchrl_oirl.runs.methods import GROUND_TRUTH_ROW, method_name
-from torchrl_oirl.runs.paper_policies import PAPER_POLICY_DIR, reward_path, save_paper_policy
+from torchrl_oirl.runs.paper_policies import PAPER_POLICY_DIR, load_paper_reward, reward_path, save_paper_policy
 from torchrl_oirl.runs.transfer import ground_truth_policy
 
 METHODS = {"AIRL": (1, 0), "oIRL-2": (2, 1), "oIRL-4": (4, 1)}  # name: (K, depth)
@@ -78,6 +78,9 @@ TABLES = {
              # imitating a weak expert measures nothing: these runs wait until the bundled Ant expert reaches
              # issue 14.1's target (the SAC one returns 1462.6, the former PPO one 39.1; --expert-floor changes the bar)
              "expert_floor": {"Ant": 1000.0},
+             # beyond the paper: reward transfer, a fresh PPO policy on each target trained on the learned reward
+             # of a finished source run (its bundled rewards/<run>.pt), evaluated on the target's own reward
+             "reward_transfer": {"seeds": (0, 1), "frames": 1_000_000},
              # gaitResults: AIRL / oIRL-2 / oIRL-4 / ground truth, return on the target body
              "paper": {"BigAnt": (-11.6, 4.7, -1.7, 142.9), "AmputatedAnt": (134.3, 122.6, 167.1, 335.4)}},
     # the demonstrations come from the bundled waypoint experts (AntMaze.pt / AntPush.pt, issue 17);
@@ -120,14 +123,45 @@ def plan() -> list[dict]:
                     runs.append({"table": table, "method": "ground truth", "body": body, "source": body,
                                  "targets": [t for ts in spec["tasks"].values() for t in ts if t.startswith(body)],
                                  "seed": spec["gt_seeds"][i], "frames": spec["gt_frames"]})
+        rt = spec.get("reward_transfer")
+        for seed in (rt["seeds"] if rt else ()):  # after the source runs they start from
+            for source, targets in spec["tasks"].items():
+                for method in METHODS:
+                    for target in targets:
+                        runs.append({"table": table, "method": method, "transfer": "reward", "source": source,
+                                     "targets": [target], "seed": seed, "frames": rt["frames"],
+                                     "source_frames": spec["frames"]})
     return runs
 
 
-def held_back(runs: list[dict], floor: float | None = None) -> tuple[list[dict], list[str]]:
+def is_reward_transfer(run: dict) -> bool:
+    """A reward-transfer run (PPO on a target with a source run's learned reward), not a direct-transfer one."""
+    return run.get("transfer") == "reward"
+
+
+def source_run(run: dict) -> dict:
+    """The finished oIRL/AIRL run whose learned reward the reward-transfer ``run`` trains on."""
+    spec = TABLES[run["table"]]
+    return {"table": run["table"], "method": run["method"], "source": run["source"],
+            "targets": spec["tasks"][run["source"]], "seed": run["seed"], "frames": run["source_frames"]}
+
+
+def held_back(runs: list[dict], floor: float | None = None,
+              policies: Path = PAPER_POLICY_DIR) -> tuple[list[dict], list[str]]:
     """Split ``runs`` into those to do now and the reasons the rest wait: an oIRL/AIRL run of a table with an
-    ``expert_floor`` waits while its source's bundled expert returns less (``floor`` overrides the tables')."""
+    ``expert_floor`` waits while its source's bundled expert returns less (``floor`` overrides the tables'); a
+    reward-transfer run waits for its source run's bundled learned reward (under ``policies``)."""
     ready, reasons = [], {}
     for run in runs:
+        if is_reward_transfer(run):
+            src = run_key(source_run(run))
+            if reward_path(policies / run["source"] / f"{src}.pt").is_file():
+                ready.append(run)
+            else:
+                count = reasons.get(("reward", src), (0,))[0] + 1
+                reasons[("reward", src)] = (count, f"{run['table']}: {{n}} reward-transfer run(s) wait for {src} "
+                                                   f"(its learned reward is bundled when it finishes)")
+            continue
         spec_floor = TABLES[run["table"]].get("expert_floor", {}).get(run["source"])
         need = spec_floor if floor is None or spec_floor is None else floor
         if need is None or run["method"] == "ground truth":
@@ -148,6 +182,8 @@ def held_back(runs: list[dict], floor: float | None = None) -> tuple[list[dict],
 
 
 def run_key(run: dict) -> str:
+    if is_reward_transfer(run):
+        return f"{run['table']}-{run['method']}-reward-{run['targets'][0]}-s{run['seed']}-f{run['frames']}"
     where = run.get("body") or (run["targets"][0] if run["method"] == "ground truth" else run["source"])
     return f"{run['table']}-{run['method'].replace(' ', '_')}-{where}-s{run['seed']}-f{run['frames']}"
 
@@ -248,11 +284,27 @@ def samples_policy(run: dict) -> bool:
     return run["table"] == "maze"
 
 
+def reward_transfer(run: dict, where: Path, policies: Path) -> dict:
+    """PPO (one option) on the run's target, rewarded by the source run's bundled learned reward (the K > 1 heads
+    weighed by its option selector, :func:`~torchrl_oirl.runs.oirl.train_on_learned_reward`; resumes from
+    ``where``), evaluated on the target's own reward over the table's episodes."""
+    actor, disc = load_paper_reward(policies / run["source"] / f"{run_key(source_run(run))}.pt")
+    target = run["targets"][0]
+    res = train_on_learned_reward(target_env=target, discriminator=disc,
+                                  option_selector=actor.selector if actor.num_options > 1 else None,
+                                  total_frames=run["frames"], seed=run["seed"], run_dir=where,
+                                  eval_episodes=TABLES[run["table"]]["eval_episodes"], progress=False)
+    return {target: {"return_mean": res["mean"], "return_std": res["std"], "episodes": res["episodes"]}}
+
+
 def train_one(run: dict, records: Path, run_dir: Path, policies: Path = PAPER_POLICY_DIR) -> dict:
     t0 = time.time()
     where = run_dir / run_key(run)
     extra, actor = {}, None
-    if run["method"] == "ground truth" and "body" in run:
+    if is_reward_transfer(run):
+        evals = reward_transfer(run, where, policies)
+        curve = []
+    elif run["method"] == "ground truth" and "body" in run:
         evals = composed_ground_truth(run, where, TABLES[run["table"]]["eval_episodes"])
         curve = []
     else:
@@ -303,6 +355,29 @@ def _table_lines(rows: list[dict], spec: dict, targets: list[str], evals: str, p
     return lines + [""]
 
 
+def _reward_transfer_lines(rt_rows: list[dict], rows: list[dict], spec: dict, targets: list[str],
+                           per_seed: list) -> list[str]:
+    """Beyond the paper: the reward-transfer table (PPO on each target with a source run's learned reward),
+    mean ± std over seeds beside the fraction of the ground truth (``rows``: the table's direct-transfer records)."""
+    rt = spec["reward_transfer"]
+    lines = [f"Beyond the paper, reward transfer: PPO ({rt['frames']} steps) on each target trained on a source run's "
+             f"learned reward (seeds {', '.join(map(str, rt['seeds']))}), return on the target's own reward "
+             f"({spec['eval_episodes']} episodes):", "", "| method | " + " | ".join(targets) + " |",
+             "|---|" + "---|" * len(targets)]
+    gt_means = {t: statistics.fmean(v) for t in targets if (v := [
+        r["evals"][t]["return_mean"] for r in rows if r["method"] == "ground truth" and t in r["evals"]])}
+    for method in METHODS:
+        cells = []
+        for target in targets:
+            vals = [r["evals"][target]["return_mean"] for r in rt_rows if r["method"] == method and target in r["evals"]]
+            per_seed += [[r["table"], method, target, r["seed"], "reward transfer", r["evals"][target]["return_mean"]]
+                         for r in rt_rows if r["method"] == method and target in r["evals"]]
+            frac = f", {statistics.fmean(vals) / gt_means[target]:.2f} of GT" if vals and gt_means.get(target) else ""
+            cells.append(f"{_mean_std(vals)} (n={len(vals)}){frac}")
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
 def backfill_sampled(records: Path, run_dirs: list[Path]) -> None:
     """Add the sampled-policy evaluation to finished records that lack it (written before it existed),
     from the run's finished checkpoint in one of ``run_dirs`` (the policy is loaded, not retrained)."""
@@ -330,7 +405,8 @@ def _figure_section(table: str, spec: dict, records: list[dict], args, finished:
     state = "complete" if finished == planned else f"PARTIAL: {finished} of {planned} runs"
     panels, refs, finals, per_seed = {}, {}, [], []
     for env, source_table in spec["figure"].items():
-        rows = [r for r in records if r["table"] == source_table and r["source"] == env and r["method"] in METHODS]
+        rows = [r for r in records if r["table"] == source_table and r["source"] == env and r["method"] in METHODS
+                and not is_reward_transfer(r)]
         panels[env] = {m: mean_curve([[{"frames": f, "r": v} for f, v in r["curve_eval_return"]]
                                       for r in rows if r["method"] == m], "r") for m in METHODS}
         # the bundled expert's own final evaluation (its .json), not a rollout: the report runs no policy
@@ -376,7 +452,7 @@ def report(args) -> None:
         lines += [f"## {table} table ({metric} on the target, direct policy transfer) — {state}", "",
                   f"Budget: {spec['frames']} steps per oIRL/AIRL run, {spec['gt_frames']} for ground truth; "
                   f"{spec['eval_episodes']} evaluation episodes per seed.", ""]
-        rows = [r for r in records if r["table"] == table]
+        rows = [r for r in records if r["table"] == table and not is_reward_transfer(r)]
         per_seed = []
         for evals, what in (("evals", "deterministic policy"), ("evals_sampled", "sampled (stochastic) policy")):
             if not any(evals in r for r in rows):
@@ -391,6 +467,9 @@ def report(args) -> None:
                          for src in sources]
                 lines.append(f"| {row} | " + " | ".join(cells) + " |")
             lines.append("")
+        if spec.get("reward_transfer"):
+            lines += _reward_transfer_lines([r for r in records if r["table"] == table and is_reward_transfer(r)],
+                                            rows, spec, targets, per_seed)
         usage = [f"- {r['method']} seed {r['seed']} on {env}: shares "
                  f"{'/'.join(f'{100 * x:.0f}' for x in e['options']['option_share'])} %, "
                  f"{e['options']['switches_per_episode']:.1f} switches per episode"
@@ -455,12 +534,12 @@ def main(argv=None) -> None:
         return
     if not args.report:
         pending = [r for r in pending_runs(plan(), args.records, run_key) if r["table"] in args.tables]
-        pending, waiting = held_back(pending, args.expert_floor)
+        pending, waiting = held_back(pending, args.expert_floor, args.policies)
         for reason in waiting:
             print(reason, flush=True)
         pending = pending[: args.max_runs] if args.max_runs else pending
         print(f"{len(pending)} pending run(s) to do now; {args.workers} at a time", flush=True)
-        sources = sorted({r["source"] for r in pending if r["method"] != "ground truth"})
+        sources = sorted({r["source"] for r in pending if r["method"] != "ground truth" and not is_reward_transfer(r)})
         try:  # every source needs its bundled expert (Ant-Maze / Ant-Push: a waypoint expert): say how to make one
             resolve_experts(sources, ())
         except MissingExpertError as err:

@@ -15,10 +15,13 @@ def test_plan_covers_every_cell_once():
     keys = [paper_tables.run_key(r) for r in runs]
     assert len(keys) == len(set(keys))
     for table, spec in paper_tables.TABLES.items():
-        rows = [r for r in runs if r["table"] == table]
+        rows = [r for r in runs if r["table"] == table and not paper_tables.is_reward_transfer(r)]
+        rt_rows = [r for r in runs if r["table"] == table and paper_tables.is_reward_transfer(r)]
+        rt_seeds = spec.get("reward_transfer", {}).get("seeds", ())
         for target in (t for ts in spec["tasks"].values() for t in ts):
             for method in paper_tables.METHODS:
                 assert len([r for r in rows if r["method"] == method and target in r["targets"]]) == len(spec["seeds"])
+                assert len([r for r in rt_rows if r["method"] == method and r["targets"] == [target]]) == len(rt_seeds)
             gt = [r for r in rows if r["method"] == "ground truth" and target in r["targets"]]
             assert len(gt) == len(spec["gt_seeds"]), (table, target)
 
@@ -117,7 +120,7 @@ def test_runs_wait_for_an_expert_that_reaches_the_tables_floor(tmp_path, monkeyp
         (tmp_path / f"{name}.json").write_text(json.dumps({"final_return_mean": 39.1 if name == "Ant" else 0.9}))
         return tmp_path / f"{name}.pt"
     monkeypatch.setattr(paper_tables, "expert_path", fake_expert)
-    runs = paper_tables.plan()
+    runs = [r for r in paper_tables.plan() if not paper_tables.is_reward_transfer(r)]  # those wait for rewards
     ready, reasons = paper_tables.held_back(runs)
     waiting = [r for r in runs if r not in ready]
     assert waiting and all(r["table"] == "gait" and r["method"] != "ground truth" for r in waiting)
@@ -126,3 +129,38 @@ def test_runs_wait_for_an_expert_that_reaches_the_tables_floor(tmp_path, monkeyp
                        "bundle a stronger one (recipes/train_expert_sac.py --env Ant --export "
                        "torchrl_oirl/experts/Ant.pt) or lower the bar with --expert-floor"]
     assert paper_tables.held_back(runs, floor=30.0) == (runs, [])
+
+
+def test_reward_transfer_waits_for_its_source_runs_learned_reward(tmp_path):
+    rt = [r for r in paper_tables.plan() if paper_tables.is_reward_transfer(r)]
+    assert rt and {r["table"] for r in rt} == {"gait"}
+    run = next(r for r in rt if r["method"] == "oIRL-2" and r["targets"] == ["BigAnt"] and r["seed"] == 0)
+    src = paper_tables.source_run(run)
+    assert paper_tables.run_key(src) == "gait-oIRL-2-Ant-s0-f1024000"
+    assert paper_tables.run_key(run) == "gait-oIRL-2-reward-BigAnt-s0-f1000000"
+    ready, reasons = paper_tables.held_back([run], policies=tmp_path)
+    assert ready == [] and "wait for gait-oIRL-2-Ant-s0-f1024000" in reasons[0]
+    reward = tmp_path / "Ant" / "rewards" / "gait-oIRL-2-Ant-s0-f1024000.pt"
+    reward.parent.mkdir(parents=True)
+    reward.write_bytes(b"x")
+    assert paper_tables.held_back([run], policies=tmp_path) == ([run], [])
+
+
+def test_report_keeps_reward_transfer_out_of_the_direct_table(tmp_path):
+    records = tmp_path / "records"
+    records.mkdir()
+    plan = paper_tables.plan()
+    direct = next(r for r in plan if r["table"] == "gait" and r["method"] == "AIRL" and not paper_tables.is_reward_transfer(r))
+    gt = next(r for r in plan if r["table"] == "gait" and r["method"] == "ground truth" and r["targets"] == ["BigAnt"])
+    rt = next(r for r in plan if paper_tables.is_reward_transfer(r) and r["method"] == "AIRL" and r["targets"] == ["BigAnt"])
+    cell = lambda v: {"return_mean": v, "return_std": 0.0, "episodes": 100}  # noqa: E731
+    for run, evals in ((direct, {"Ant": cell(7.0), "BigAnt": cell(70.0), "AmputatedAnt": cell(20.0)}),
+                       (gt, {"BigAnt": cell(200.0)}), (rt, {"BigAnt": cell(50.0)})):
+        record = {**run, "evals": evals, "curve_eval_return": [[20480, 1.0]]}
+        (records / f"{paper_tables.run_key(run)}.json").write_text(json.dumps(record))
+    out = tmp_path / "RESULTS.md"
+    paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
+    text = out.read_text()
+    assert "| AIRL | 70.00 (n=1) [-11.6], 0.35 of GT |" in text  # the direct cell: the reward run is not in it
+    assert "| AIRL | 50.00 (n=1), 0.25 of GT | – (n=0) |" in text
+    assert "gait,AIRL,BigAnt,0,reward transfer,50.0" in (tmp_path / "gait_per_seed.csv").read_text()

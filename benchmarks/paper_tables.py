@@ -238,7 +238,9 @@ def bundle_policy(run: dict, actor, arch: dict, record: dict, policies: Path, di
     gt = run["method"] == "ground truth"
     row = GROUND_TRUTH_ROW if gt else method_name(*METHODS[run["method"]])
     trained_on = run["targets"][0] if gt else run["source"]
+    paper = TABLES[run["table"]]["paper"]  # the paper's figure of this row on each target, printed beside ours
     meta = {"run": run_key(run), "table": run["table"], "source": run["source"], "trained_on": trained_on,
+            "paper": {t: paper[t][ROW_NAMES.index(run["method"])] for t in run["targets"] if t in paper},
             **{k: record[k] for k in ("evals", "curve_eval_return", "seconds", "compile", "commit", "command")}}
     return save_paper_policy(policies / run["source"] / f"{run_key(run)}.pt", actor, env_name=trained_on, arch=arch,
                              row=row, method=run["method"], seed=run["seed"], frames=run["frames"],

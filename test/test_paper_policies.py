@@ -67,6 +67,7 @@ def test_driver_bundles_and_the_main_job_reads_back(tmp_path):
     assert cell["mean"] == pytest.approx(sum(expected) / 2)
     assert cell["std"] == pytest.approx(abs(expected[0] - expected[1]) / 2)
     assert rows[GROUND_TRUTH_ROW][ENV]["seeds"] == [0] and rows[GROUND_TRUTH_ROW][ENV]["std"] == 0.0
+    assert cell["paper"] is None  # GridWorld is in no paper table
     assert paper_policy_rows(ENV, ["Ant"], episodes=1, seed=0, directory=tmp_path) == {}  # not meant for Ant
 
 
@@ -76,6 +77,9 @@ def test_main_job_prints_the_bundled_table(tmp_path, monkeypatch):
     actor, arch = _actor(2, 3)
     save_paper_policy(tmp_path / ENV / "a.pt", actor, env_name=ENV, arch=arch, row="oIRL (K=2, depth 1)",
                       method="oIRL-2", seed=4, frames=1_024_000, evaluate_on=[ENV], metadata={})
+    airl, airl_arch = _actor(1, 5)
+    save_paper_policy(tmp_path / ENV / "b.pt", airl, env_name=ENV, arch=airl_arch, row="AIRL (K=1, depth 0)",
+                      method="AIRL", seed=0, frames=1_024_000, evaluate_on=[ENV], metadata={"paper": {ENV: -11.6}})
     monkeypatch.setattr(pp, "PAPER_POLICY_DIR", tmp_path)
     task = TransferTask(ENV, [])
 
@@ -87,8 +91,13 @@ def test_main_job_prints_the_bundled_table(tmp_path, monkeypatch):
     Cfg.paper_policies = True
     add_paper_policy_rows(Cfg, task)
     assert task.paper_policies["oIRL (K=2, depth 1)"][ENV]["seeds"] == [4]
+    assert task.paper_policies["AIRL (K=1, depth 0)"][ENV]["paper"] == -11.6
     text = paper_policy_table([task], [ENV])
-    assert "1,024,000 training steps" in text and "(1)" in text and "over 2 episodes" in text
+    assert "1,024,000 training steps" in text and "over 2 episodes" in text
+    mean = task.paper_policies["oIRL (K=2, depth 1)"][ENV]["mean"]
+    cells = {line.split("|")[0].strip(): line.split("|")[1].strip() for line in text.splitlines()[-2:]}
+    assert cells["oIRL (K=2, depth 1)"] == f"{mean:.1f} (n=1)"  # one seed: no spread shown
+    assert cells["AIRL (K=1, depth 0)"].endswith("(n=1) [-11.6]")  # the paper's figure, from the bundle's metadata
     assert task.record()["paper_policies"] == task.paper_policies
     assert paper_policy_table([TransferTask(ENV, [])], [ENV]) == ""
 

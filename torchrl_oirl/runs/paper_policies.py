@@ -115,11 +115,13 @@ def paper_policy_rows(source_env: str, envs: Sequence[str], episodes: int, seed:
                       directory: str | Path | None = None) -> dict[str, dict[str, dict]]:
     """Evaluate every policy bundled for ``source_env`` on each of ``envs`` it is meant for
     (``episodes`` independent episodes, deterministic) and group them by row: ``rows[row][env]`` =
-    ``{"mean", "std", "seeds", "per_seed", "frames"}``, mean ± std over seeds of each seed's mean return
+    ``{"mean", "std", "seeds", "per_seed", "frames", "paper"}`` (``paper``: the paper's figure for that row and
+    env, from the bundle's metadata, or ``None``), mean ± std over seeds of each seed's mean return
     (the paper's layout: the spread is between initialisations). The ground-truth row has a cell only on
     the target its policy was trained on. Rows come in the order AIRL, oIRL by K, ground truth."""
     per: dict[str, dict[str, list[tuple[int, float]]]] = {}
     frames: dict[str, set[int]] = {}
+    paper: dict[str, dict[str, float]] = {}
     for path, meta in bundled_paper_policies(source_env, directory):
         wanted = [env for env in dict.fromkeys(meta["evaluate_on"]) if env in envs]
         if not wanted:
@@ -129,6 +131,7 @@ def paper_policy_rows(source_env: str, envs: Sequence[str], episodes: int, seed:
             res = evaluate_on(env, actor, episodes, seed=seed)
             per.setdefault(meta["row"], {}).setdefault(env, []).append((meta["seed"], res["mean"]))
         frames.setdefault(meta["row"], set()).add(int(meta["frames"]))
+        paper.setdefault(meta["row"], {}).update(meta.get("paper", {}))
     rows = {}
     for row in sorted(per, key=lambda r: (r == GROUND_TRUTH_ROW, r)):
         rows[row] = {}
@@ -136,5 +139,5 @@ def paper_policy_rows(source_env: str, envs: Sequence[str], episodes: int, seed:
             mean, std = _mean_std([m for _, m in seeds])
             rows[row][env] = {"mean": mean, "std": std, "seeds": [s for s, _ in seeds],
                               "per_seed": [m for _, m in seeds], "episodes": episodes,
-                              "frames": sorted(frames[row])}
+                              "frames": sorted(frames[row]), "paper": paper[row].get(env)}
     return rows

@@ -38,22 +38,26 @@ def _usage_cell(stats: dict) -> str:
 
 def paper_policy_table(tasks: Sequence[TransferTask], columns: Sequence[str], digits: int = 1) -> str:
     """The bundled paper-budget policies' table (:attr:`TransferTask.paper_policies`), or "" if none:
-    mean ± std over seeds of each seed's mean return, the number of seeds in brackets."""
+    mean ± std over seeds of each seed's mean return (the mean alone for one seed), the number of seeds and the
+    paper's figure in brackets."""
     rows: dict[str, dict[str, str]] = {}
     frames, episodes = set(), set()
     for task in tasks:
         for row, cells in task.paper_policies.items():
             for env, v in cells.items():
                 if env in columns:
-                    rows.setdefault(row, {})[env] = f"{_cell(v, digits)} ({len(v['seeds'])})"
+                    n = len(v["seeds"])
+                    cell = _cell(v, digits) if n > 1 else f"{v['mean']:.{digits}f}"
+                    paper = f" [{v['paper']:g}]" if v.get("paper") is not None else ""
+                    rows.setdefault(row, {})[env] = f"{cell} (n={n}){paper}"
                     frames.update(v["frames"])
                     episodes.add(v["episodes"])
     if not rows:
         return ""
     steps = " / ".join(f"{f:,}" for f in sorted(frames))
     return format_table(rows, columns, f"Paper-budget policies bundled in torchrl_oirl/paper_policies ({steps} training "
-                                       f"steps), evaluated in this run: mean ± std over seeds (n) of each seed's mean "
-                                       f"return over {'/'.join(map(str, sorted(episodes)))} episodes")
+                                       f"steps), evaluated in this run: mean ± std over n seeds of each seed's mean "
+                                       f"return over {'/'.join(map(str, sorted(episodes)))} episodes [the paper's figure]")
 
 
 def option_usage_table(tasks: Sequence[TransferTask], columns: Sequence[str]) -> dict[str, dict[str, str]]:

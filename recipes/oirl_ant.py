@@ -33,7 +33,8 @@ import torch
 from torchrl_oirl.cli import save_config
 from torchrl_oirl.envs import make_env
 from torchrl_oirl.objectives import OIRLLoss, PPOCLoss, RecursiveDiscriminatorLoss
-from torchrl_oirl.runs.common import build_policy, family_defaults, make_collector_fn, make_training_env, trainer_config
+from torchrl_oirl.runs.common import (build_policy, family_defaults, learner_env_params, make_collector_fn,
+                                     make_training_env, trainer_config)
 from torchrl_oirl.runs.config import OIRLTrainingConfig
 from torchrl_oirl.runs.entry import run_recipe
 from torchrl_oirl.runs.experts import resolve_experts
@@ -81,7 +82,8 @@ def build(cfg: OIRLTransferConfig, k: int, demos, run_dir: Path):
     n_envs, n_eval = family_defaults(env_name).num_envs, min(cfg.eval_episodes, 10)
     seed_everything(cfg.seed)  # before the networks: their initial weights come from torch's generator
     # the generator's envs: the registered env + InitTracker, OptionCarry, RewardSum
-    env_fn = lambda: make_training_env(env_name, k, num_envs=n_envs)  # noqa: E731
+    learner = learner_env_params(env_name, cfg.fixed_horizon)  # the learner's envs; evaluation keeps the env's own rule
+    env_fn = lambda: make_training_env(env_name, k, num_envs=n_envs, **learner)  # noqa: E731
     env = env_fn()
     # the policy over options: π_Ω(ω|s), intra-option π_ω(a|s), terminations β_ω(s), and the critic
     actor, critic, _ = build_policy(env, k, env_name, **opts.policy_kwargs())
@@ -91,7 +93,7 @@ def build(cfg: OIRLTransferConfig, k: int, demos, run_dir: Path):
     d_loss = RecursiveDiscriminatorLoss(
         disc, actor, depth=depth, lookahead_samples=cfg.lookahead_samples or None,
         lookahead_weighting=cfg.lookahead_weighting,
-        lookahead_env_fn=(lambda n: make_env(env_name, num_envs=n)) if depth > 0 else None)
+        lookahead_env_fn=(lambda n: make_env(env_name, num_envs=n, **learner)) if depth > 0 else None)
     # the policy's loss: PPOC on the learned reward r_ω = f_ω − log π_ω(a|s) instead of the env's
     loss = OIRLLoss(PPOCLoss(actor, critic, **opts.loss_kwargs()), disc)
     # Algorithm 1, lines 4–13, on every batch: discriminator steps on (expert, batch), then relabel the batch
@@ -140,7 +142,10 @@ def run(cfg: OIRLTransferConfig) -> dict:
     # 5. the tables
     title = (f"Mean return over {cfg.eval_episodes} episodes, direct policy transfer "
              f"({cfg.total_frames} training steps, AIRL depth {cfg.airl_depth}, oIRL depth {cfg.depth}, seed {cfg.seed})")
-    return write_transfer_report(root, cfg, [task], columns=task.envs, title=title, digits=1, t0=t0)
+    # learning curves: the ground-truth return of the training episodes that end in each iteration
+    return write_transfer_report(root, cfg, [task], columns=task.envs, title=title, digits=1, t0=t0,
+                                 curve_key="train/episode_return",
+                                 curve_label="ground-truth return of the training episodes (per iteration)")
 
 
 def main(argv=None) -> dict:

@@ -23,7 +23,7 @@ NON_DEFAULT = dict(disc_lr=5e-4, disc_steps=3, lookahead_samples=0, lookahead_we
                    airl_depth=1, deliberation_cost=0.05, deliberation_cost_mode="switch", option_loss="pg",
                    option_entropy_coeff=0.02, normalize_option_advantage=False, termination_lr=1e-4,
                    diversity_coeff=0.1, seed=3, eval_episodes=3, collector="multisync", num_workers=3,
-                   logger="none", progress=False)
+                   logger="none", progress=False, fixed_horizon=True)
 
 
 def _settings(obj) -> dict:
@@ -74,6 +74,33 @@ def _assert_same_wiring(t1, t2) -> None:
             assert (loss1.lookahead is None) == (loss2.lookahead is None)
     groups = [[{k: v for k, v in g.items() if k != "params"} for g in t.optimizer.param_groups] for t in (t1, t2)]
     assert groups[0] == groups[1]
+
+
+def _ends_when_unhealthy(env) -> bool:
+    return getattr(env, "base_env", env).terminate_when_unhealthy
+
+
+@pytest.mark.parametrize("wiring", ["recipe", "build_oirl"])
+def test_fixed_horizon_reaches_the_learners_envs_only(wiring, tmp_path):
+    """--fixed-horizon: the collection and lookahead envs run to the time limit; evaluation keeps the Ant's rule."""
+    cfg = RECIPE.OIRLTransferConfig(fixed_horizon=True, logger="none")
+    demos = TensorDict({"observation": torch.zeros(4, 1)}, [4])
+    trainer = _both(cfg, 2, demos, tmp_path)[0 if wiring == "recipe" else 1]
+    lookahead = trainer.batch_hooks[0].loss.lookahead
+    assert not _ends_when_unhealthy(trainer.env_fn()) and not _ends_when_unhealthy(lookahead.env_fn(2))
+    assert _ends_when_unhealthy(trainer.eval_env_fn())
+    plain = _both(RECIPE.OIRLTransferConfig(logger="none"), 2, demos, tmp_path / "plain")[1]
+    assert _ends_when_unhealthy(plain.env_fn()) and _ends_when_unhealthy(plain.batch_hooks[0].loss.lookahead.env_fn(2))
+
+
+def test_fixed_horizon_is_refused_where_episodes_do_not_end_at_a_fall():
+    from torchrl_oirl.runs.common import learner_env_params
+    from torchrl_oirl.runs.config import validate_training_fields
+
+    assert learner_env_params("Ant", True) == learner_env_params("Walker2d", True) == {"terminate_when_unhealthy": False}
+    assert learner_env_params("HalfCheetah", True) == {} == learner_env_params("Ant", False)  # never ends early
+    with pytest.raises(ValueError, match=r"'LavaCrossing-M' \(minigrid\) has no such rule: drop --fixed-horizon"):
+        validate_training_fields(RECIPE.OIRLTransferConfig(source_env="LavaCrossing-M", targets=(), fixed_horizon=True))
 
 
 def test_train_fields_are_the_config_and_the_budget():

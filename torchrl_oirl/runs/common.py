@@ -13,7 +13,7 @@ from torchrl_oirl.modules import make_option_actor_critic
 from torchrl_oirl.provenance import git_commit
 from torchrl_oirl.trainers import OnPolicyConfig
 
-__all__ = ["FamilyDefaults", "env_family", "family_defaults", "make_training_env", "build_policy", "policy_arch",
+__all__ = ["FamilyDefaults", "env_family", "family_defaults", "make_training_env", "build_policy", "policy_arch", "learner_env_params",
            "trainer_config", "git_commit", "make_collector_fn"]
 
 
@@ -50,6 +50,27 @@ def make_training_env(env_name: str, num_options: int, num_envs: int = 1, seed: 
                       **params: Any) -> EnvBase:
     """``make_env`` + the option transforms (InitTracker, OptionCarry, RewardSum)."""
     return make_option_env(make_env(env_name, num_envs=num_envs, seed=seed, **params), num_options)
+
+
+def learner_env_params(env_name: str, fixed_horizon: bool) -> dict[str, Any]:
+    """``make_env`` parameters of the learner's own envs (collection and the recursive loss's lookahead).
+
+    With ``fixed_horizon`` a body whose episode ends when it falls (the envs with ``terminate_when_unhealthy``:
+    Ant, Walker2d and their variants) runs every episode to its time limit instead, as imitation's ``seals`` envs:
+    a negative learned reward can then not be escaped by falling (the survival bias, ``results/survival_bias/``).
+    Evaluation keeps each env's own rule. A MuJoCo env that never ends early (HalfCheetah) needs nothing; any other
+    family is an error (its episodes end at a goal or a time limit, not at a fall)."""
+    if not fixed_horizon:
+        return {}
+    if env_family(env_name) != "mujoco":
+        raise ValueError(f"fixed_horizon applies to MuJoCo bodies that end an episode when they fall (Ant, Walker2d and "
+                         f"their variants); {env_name!r} ({env_family(env_name)}) has no such rule: drop --fixed-horizon.")
+    env = make_env(env_name, num_envs=1)
+    try:
+        ends_when_unhealthy = hasattr(env, "terminate_when_unhealthy")
+    finally:
+        env.close()
+    return {"terminate_when_unhealthy": False} if ends_when_unhealthy else {}
 
 
 def policy_arch(env_name: str, **overrides) -> dict[str, Any]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 
 from torchrl_oirl.objectives.discriminator_loss import LOOKAHEAD_WEIGHTINGS
-from torchrl_oirl.runs.common import family_defaults
+from torchrl_oirl.runs.common import family_defaults, learner_env_params
 from torchrl_oirl.runs.option_settings import OptionSettings, option_settings_from
 
 __all__ = ["OIRLTrainingConfig", "TRAIN_FIELDS", "validate_training_fields"]
@@ -62,6 +62,10 @@ class OIRLTrainingConfig:
         "help": "torch.compile the update's minibatch steps (~2x faster updates on CPU, after ~10-60 s of "
                 "compilation; float rounding differs from eager)"})
     progress: bool = field(default=True, metadata={"help": "progress bars"})
+    fixed_horizon: bool = field(default=False, metadata={
+        "help": "the learner's own envs (collection, lookahead) run every episode to its time limit instead of ending "
+                "it when the body falls (imitation's seals setting: no survival bias, results/survival_bias/); "
+                "evaluation keeps each env's own termination. MuJoCo bodies only"})
     paper_policies: bool = field(default=True, metadata={
         "help": "also evaluate the paper-budget policies bundled for the source env (torchrl_oirl/paper_policies) "
                 "and print their table beside this run's rows"})
@@ -101,6 +105,12 @@ def validate_training_fields(cfg) -> None:
         for env in getattr(cfg, name, ()) or ():
             family_defaults(env)
     option_settings_from(cfg)  # validates the option mechanisms' fields
+    if getattr(cfg, "fixed_horizon", False):
+        for name in ("source_env", "env"):
+            if isinstance(getattr(cfg, name, None), str):
+                learner_env_params(getattr(cfg, name), True)
+        for env in getattr(cfg, "envs", ()) or ():
+            learner_env_params(env, True)
     if cfg.lookahead_weighting not in LOOKAHEAD_WEIGHTINGS:
         raise ValueError(f"lookahead_weighting must be one of {LOOKAHEAD_WEIGHTINGS}, got {cfg.lookahead_weighting!r}")
     if not cfg.disc_lr > 0:

@@ -65,7 +65,7 @@ def oirl_kwargs(cfg, *, env_name: str, demos, num_options: int, seed: int, run_d
                 options=option_settings_from(cfg), lookahead_weighting=cfg.lookahead_weighting,
                 disc_lr=cfg.disc_lr, eval_episodes=min(cfg.eval_episodes, 10),
                 eval_every=getattr(cfg, "eval_every", 10), progress=cfg.progress, collector=cfg.collector,
-                num_workers=cfg.num_workers, compile=cfg.compile,
+                num_workers=cfg.num_workers, compile=cfg.compile, fixed_horizon=getattr(cfg, "fixed_horizon", False),
                 hparams={**asdict(cfg), **(hparams or {}), "num_options": num_options, "seed": seed})
 
 

@@ -20,10 +20,10 @@ from typing import Any, Sequence
 
 import torch
 
+from torchrl_oirl.data.demos import atomic_file
 from torchrl_oirl.experts import load_expert, save_expert
 from torchrl_oirl.runs.common import make_training_env
 from torchrl_oirl.runs.methods import GROUND_TRUTH_ROW
-from torchrl_oirl.data.demos import atomic_file
 from torchrl_oirl.runs.oirl import evaluate_on, make_discriminator
 
 __all__ = ["PAPER_POLICY_DIR", "save_paper_policy", "bundled_paper_policies", "load_paper_policy",

@@ -1,6 +1,6 @@
 """oIRL on Ant, evaluated by direct policy transfer to BigAnt and Amputated Ant (the paper's Table 1).
 
-    python recipes/oirl_ant.py                  # bundled expert, small budget (~15 min on 2 cores)
+    python recipes/oirl_ant.py                  # bundled expert, 60 iterations per method (~10 min on one core)
     python recipes/oirl_ant.py --preset paper   # the paper's scale (hours)
 
 The method, top to bottom, every step reading the one config object (``OIRLTransferConfig``):

@@ -338,13 +338,18 @@ def _metric_key(spec: dict) -> str:
     return "success" if spec["metric"] == "success" else "return_mean"
 
 
+def _ground_truth_means(rows: list[dict], targets: list[str], evals: str, key: str) -> dict[str, float]:
+    """Mean over seeds of the ground-truth rows' ``rows[i][evals][target][key]``, per target that has one."""
+    return {t: statistics.fmean(v) for t in targets if (v := [
+        r[evals][t][key] for r in rows if r["method"] == "ground truth" and t in r[evals]])}
+
+
 def _table_lines(rows: list[dict], spec: dict, targets: list[str], evals: str, per_seed: list, what: str) -> list[str]:
     """One table in the paper's layout (rows: methods, columns: targets) from ``rows[i][evals]``; appends the
     per-seed values to ``per_seed``."""
     key = _metric_key(spec)
     lines = ["| method | " + " | ".join(targets) + " |", "|---|" + "---|" * len(targets)]
-    gt_means = {t: statistics.fmean(v) for t in targets if (v := [
-        r[evals][t][key] for r in rows if r["method"] == "ground truth" and t in r[evals]])}
+    gt_means = _ground_truth_means(rows, targets, evals, key)
     for i, row in enumerate(ROW_NAMES):
         cells = []
         for target in targets:
@@ -366,8 +371,7 @@ def _reward_transfer_lines(rt_rows: list[dict], rows: list[dict], spec: dict, ta
              f"learned reward (seeds {', '.join(map(str, rt['seeds']))}), return on the target's own reward "
              f"({spec['eval_episodes']} episodes):", "", "| method | " + " | ".join(targets) + " |",
              "|---|" + "---|" * len(targets)]
-    gt_means = {t: statistics.fmean(v) for t in targets if (v := [
-        r["evals"][t]["return_mean"] for r in rows if r["method"] == "ground truth" and t in r["evals"]])}
+    gt_means = _ground_truth_means(rows, targets, "evals", "return_mean")
     for method in METHODS:
         cells = []
         for target in targets:

@@ -79,15 +79,20 @@ def bundled_paper_policies(source_env: str, directory: str | Path | None = None)
     return out
 
 
-def load_paper_policy(path: str | Path):
-    """The :class:`~torchrl_oirl.modules.OptionActor` of a bundled policy, rebuilt on the env it was trained on."""
+def _load_policy(path: str | Path):
+    """``(actor, env, env name)``: a bundled policy rebuilt on (a one-env copy of) the env it was trained on."""
     blob = torch.load(path, map_location="cpu", weights_only=True)
     if not isinstance(blob, dict) or "env" not in blob or "num_options" not in blob:
         raise ValueError(f"{path} is not a bundled policy (save_paper_policy writes them); re-bundle it "
                          f"(benchmarks/paper_tables.py --bundle).")
-    actor, _ = load_expert(path, make_training_env(blob["env"], blob["num_options"], num_envs=1),
-                           env_name=blob["env"])
-    return actor
+    env = make_training_env(blob["env"], blob["num_options"], num_envs=1)
+    actor, _ = load_expert(path, env, env_name=blob["env"])
+    return actor, env, blob["env"]
+
+
+def load_paper_policy(path: str | Path):
+    """The :class:`~torchrl_oirl.modules.OptionActor` of a bundled policy, rebuilt on the env it was trained on."""
+    return _load_policy(path)[0]
 
 
 def load_paper_reward(path: str | Path):
@@ -99,9 +104,8 @@ def load_paper_reward(path: str | Path):
         raise FileNotFoundError(f"{path} has no bundled learned reward ({target}): only oIRL/AIRL runs bundle one; "
                                 f"re-bundle it (benchmarks/paper_tables.py --bundle) from its run directory.")
     blob = torch.load(target, map_location="cpu", weights_only=True)
-    actor = load_paper_policy(path)
-    env = make_training_env(blob["env"], blob["num_options"], num_envs=1)
-    disc = make_discriminator(blob["env"], env, blob["num_options"], actor)
+    actor, env, env_name = _load_policy(path)  # the discriminator is built on the policy's env and normaliser
+    disc = make_discriminator(env_name, env, actor.num_options, actor)
     disc.load_state_dict(blob["discriminator"])
     return actor, disc.eval()
 

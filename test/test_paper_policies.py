@@ -12,10 +12,11 @@ import torch
 from torchrl_oirl.runs.common import build_policy, make_training_env
 from torchrl_oirl.runs.methods import GROUND_TRUTH_ROW
 from torchrl_oirl.runs.oirl import evaluate_on
-from torchrl_oirl.runs.paper_policies import bundled_paper_policies, paper_policy_rows, save_paper_policy
+from torchrl_oirl.runs.paper_policies import (bundled_paper_policies, load_paper_policy, paper_policy_rows,
+                                              save_paper_policy)
 from torchrl_oirl.runs.task import TransferTask
 from torchrl_oirl.runs.transfer import add_paper_policy_rows
-from torchrl_oirl.runs.transfer_report import paper_policy_table
+from torchrl_oirl.runs.transfer_report import paper_policy_table, paper_policy_usage_table
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = "GridWorld"
@@ -100,6 +101,15 @@ def test_main_job_prints_the_bundled_table(tmp_path, monkeypatch):
     assert cells["AIRL (K=1, depth 0)"].endswith("(n=1) [-11.6]")  # the paper's figure, from the bundle's metadata
     assert task.record()["paper_policies"] == task.paper_policies
     assert paper_policy_table([TransferTask(ENV, [])], [ENV]) == ""
+
+    # issue 14.5: the K > 1 row's option usage, per seed, from the same episodes; none for K = 1
+    usage = paper_policy_usage_table([task], [ENV])
+    assert list(usage) == ["oIRL (K=2, depth 1), seed 4"]
+    stats = evaluate_on(ENV, load_paper_policy(tmp_path / ENV / "a.pt"), 2, seed=Cfg.seed + 1)["options"]
+    assert task.paper_policies["oIRL (K=2, depth 1)"][ENV]["options"] == [(4, stats)]
+    shares = "/".join(f"{100 * x:.0f}" for x in stats["option_share"])
+    assert usage["oIRL (K=2, depth 1), seed 4"][ENV] == f"{shares} % · {stats['switches_per_episode']:.1f} sw"
+    assert "options" not in task.paper_policies["AIRL (K=1, depth 0)"][ENV]
 
 
 def test_bad_bundle_names_the_file_and_the_fix(tmp_path):

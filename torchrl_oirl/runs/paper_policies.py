@@ -133,15 +133,18 @@ def paper_policy_rows(source_env: str, envs: Sequence[str], episodes: int, seed:
         actor = load_paper_policy(path)
         for env in wanted:
             res = evaluate_on(env, actor, episodes, seed=seed)
-            per.setdefault(meta["row"], {}).setdefault(env, []).append((meta["seed"], res["mean"]))
+            per.setdefault(meta["row"], {}).setdefault(env, []).append((meta["seed"], res["mean"], res.get("options")))
         frames.setdefault(meta["row"], set()).add(int(meta["frames"]))
         paper.setdefault(meta["row"], {}).update(meta.get("paper", {}))
     rows = {}
     for row in sorted(per, key=lambda r: (r == GROUND_TRUTH_ROW, r)):
         rows[row] = {}
         for env, seeds in per[row].items():
-            mean, std = _mean_std([m for _, m in seeds])
-            rows[row][env] = {"mean": mean, "std": std, "seeds": [s for s, _ in seeds],
-                              "per_seed": [m for _, m in seeds], "episodes": episodes,
+            mean, std = _mean_std([m for _, m, _ in seeds])
+            rows[row][env] = {"mean": mean, "std": std, "seeds": [s for s, _, _ in seeds],
+                              "per_seed": [m for _, m, _ in seeds], "episodes": episodes,
                               "frames": sorted(frames[row]), "paper": paper[row].get(env)}
+            usage = [(s, opts) for s, _, opts in seeds if opts]
+            if usage:
+                rows[row][env]["options"] = usage
     return rows

@@ -24,7 +24,7 @@ from torchrl_oirl.runs.report import (
 )
 from torchrl_oirl.runs.task import TransferTask
 
-__all__ = ["write_transfer_report", "option_usage_table", "paper_policy_table"]
+__all__ = ["write_transfer_report", "option_usage_table", "paper_policy_table", "paper_policy_usage_table"]
 
 
 def _cell(v: dict, digits: int) -> str:
@@ -58,6 +58,19 @@ def paper_policy_table(tasks: Sequence[TransferTask], columns: Sequence[str], di
     return format_table(rows, columns, f"Paper-budget policies bundled in torchrl_oirl/paper_policies ({steps} training "
                                        f"steps), evaluated in this run: mean ± std over n seeds of each seed's mean "
                                        f"return over {'/'.join(map(str, sorted(episodes)))} episodes [the paper's figure]")
+
+
+def paper_policy_usage_table(tasks: Sequence[TransferTask], columns: Sequence[str]) -> dict[str, dict[str, str]]:
+    """``rows["<row>, seed <s>"][env]``: the option usage of each bundled K > 1 paper-budget policy in the
+    episodes behind :func:`paper_policy_table` (one row per seed: options are not matched across seeds)."""
+    rows: dict[str, dict[str, str]] = {}
+    for task in tasks:
+        for row, cells in task.paper_policies.items():
+            for env, v in cells.items():
+                if env in columns:
+                    for seed, stats in v.get("options", ()):
+                        rows.setdefault(f"{row}, seed {seed}", {})[env] = _usage_cell(stats)
+    return rows
 
 
 def option_usage_table(tasks: Sequence[TransferTask], columns: Sequence[str]) -> dict[str, dict[str, str]]:
@@ -104,7 +117,11 @@ def write_transfer_report(root: str | Path, cfg, tasks: Sequence[TransferTask], 
     usage_text = format_table(usage, columns, "Option usage in those episodes: % of steps per option, switches "
                                               "per episode") if usage else ""
     paper_text = paper_policy_table(tasks, columns, digits)
-    body = "\n\n".join(t for t in (text, usage_text, rt_text, paper_text) if t)
+    paper_usage = paper_policy_usage_table(tasks, columns)
+    paper_usage_text = format_table(paper_usage, columns, "Option usage of the paper-budget policies in those "
+                                                          "episodes: % of steps per option, switches per episode"
+                                    ) if paper_usage else ""
+    body = "\n\n".join(t for t in (text, usage_text, rt_text, paper_text, paper_usage_text) if t)
     print("\n" + body)
     write_table_csv(root / "transfer_table.csv", table, columns)
     write_text(root / "transfer_table.txt", body + "\n")
@@ -138,7 +155,7 @@ def write_transfer_report(root: str | Path, cfg, tasks: Sequence[TransferTask], 
         "direct_transfer": {row: {env: {"mean": m, "std": s} for env, (m, s) in cells.items()}
                             for row, cells in values.items()},
         "table": text, "option_usage_table": usage_text, "reward_transfer_table": rt_text,
-        "paper_policy_table": paper_text,
+        "paper_policy_table": paper_text, "paper_policy_option_usage_table": paper_usage_text,
     }
     if len(tasks) == 1:  # one task: its records at the top level too (the layout of oirl_ant's results.json)
         result.update({"expert": tasks[0].expert, "demos": tasks[0].demos, "reward_transfer": tasks[0].reward_transfer})

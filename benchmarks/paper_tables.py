@@ -15,11 +15,14 @@ Tables (``../shared/paper/oirl.tex``):
 * ``hierarchical`` (``complexResults``): Ant-Maze and Ant-Push with the normal Ant → the same tasks with
   BigAnt / Amputated Ant, success rate; the same rows, 3 seeds, 500 iterations, 100 evaluation episodes.
   Demonstrations: the bundled waypoint experts (``AntMaze`` / ``AntPush``, :mod:`torchrl_oirl.experts.waypoint`);
-  ground truth: the same construction with a goal-reaching locomotion policy trained on the target body
-  (``recipes/train_goal_ant.py``, 5M steps, one run per body covering both tasks).
+  ground truth: the same construction with the goal-reaching locomotion skill trained on the target body
+  (SAC on ``<body>AntGoal`` with goals replaced when reached, ``recipes/train_expert_sac.py``, 1M steps — the
+  Ant expert's skill and budget — composed with the planner by ``recipes/train_goal_ant.py --goal-policy``; one
+  run per body covering both tasks).
 
 Every run trains with the recipes' own code (:func:`torchrl_oirl.runs.oirl.train_oirl`,
-:func:`torchrl_oirl.runs.transfer.ground_truth_policy`, ``recipes/train_goal_ant.py``) and evaluates the final
+:func:`torchrl_oirl.runs.transfer.ground_truth_policy`, ``recipes/train_expert_sac.py`` and
+``recipes/train_goal_ant.py``) and evaluates the final
 deterministic policy (on the deterministic MiniGrid mazes also the sampled one) on the source and the target(s) (:func:`torchrl_oirl.runs.oirl.evaluate_on`, N independent
 episodes), recording return, success (MiniGrid: return > 0; Ant-Maze / Ant-Push: the env's goal test), option
 usage and the learning curve
@@ -57,7 +60,7 @@ from run_plan import (append_manifest, load_records, pending_runs, restore_check
                       write_json_atomic)
 
 from torchrl_oirl.experts.store import expert_path
-from torchrl_oirl.experts.waypoint import task_of
+from torchrl_oirl.experts.waypoint import body_prefix, task_of
 from torchrl_oirl.runs.curves import learning_curve, mean_curve, plot_curve_panels
 from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl, train_on_learned_reward
@@ -84,11 +87,12 @@ TABLES = {
              # gaitResults: AIRL / oIRL-2 / oIRL-4 / ground truth, return on the target body
              "paper": {"BigAnt": (-11.6, 4.7, -1.7, 142.9), "AmputatedAnt": (134.3, 122.6, 167.1, 335.4)}},
     # the demonstrations come from the bundled waypoint experts (AntMaze.pt / AntPush.pt, issue 17);
-    # ground truth = the same construction with a locomotion policy trained on the target body
-    # (recipes/train_goal_ant.py): one run per body gives that body's cells of both tasks
+    # ground truth = the same construction with the locomotion skill trained on the target body (SAC on
+    # <body>AntGoal, the Ant expert's route: PPO reached goal-success 0.16-0.28 in 1-3M steps, results/goal_ant/):
+    # one run per body gives that body's cells of both tasks
     "hierarchical": {"tasks": {"AntMaze": ["BigAntMaze", "AmputatedAntMaze"], "AntPush": ["BigAntPush", "AmputatedAntPush"]},
                      "seeds": (0, 1, 2), "gt_seeds": (0,), "gt_bodies": ("BigAnt", "AmputatedAnt"),
-                     "frames": 1_024_000, "gt_frames": 5_000_000, "eval_episodes": 100, "metric": "success",
+                     "frames": 1_024_000, "gt_frames": 1_000_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
                      "paper": {"BigAntMaze": (0.28, 0.62, 0.55, 0.96), "AmputatedAntMaze": (0.14, 0.29, 0.31, 0.98),
@@ -197,17 +201,26 @@ def _cell(res: dict) -> dict:
 
 
 def composed_ground_truth(run: dict, where: Path, episodes: int) -> dict:
-    """The hierarchical ground truth: ``recipes/train_goal_ant.py`` trains the goal-reaching locomotion policy
-    on ``run["body"]`` (resuming from ``where``) and evaluates the waypoint expert built on it on each target."""
-    tasks = sorted({task_of(t) for t in run["targets"]})
-    cmd = [sys.executable, str(ROOT / "recipes" / "train_goal_ant.py"), "--body", run["body"],
-           "--total-frames", str(run["frames"]), "--seed", str(run["seed"]), "--run-dir", str(where),
-           "--progress", "false", "--evaluate-composed", *tasks, "--composed-episodes", str(episodes),
-           "--export-composed", str(where / "composed")]
-    subprocess.run(cmd, check=True, cwd=ROOT)
-    composed = json.loads((where / "results.json").read_text())["composed"]
+    """The hierarchical ground truth, built as the Ant expert is: SAC (``recipes/train_expert_sac.py``) trains the
+    goal-reaching locomotion skill on ``<body>AntGoal`` with goals replaced when reached (resuming from ``where``),
+    then ``recipes/train_goal_ant.py --goal-policy`` steers it with the waypoint planner on each target task and
+    measures the composed expert's success over ``episodes`` episodes. Returns ``{target: cell}``; the skill's own
+    AntGoal figures go to ``where/results.json``."""
+    body, tasks = run["body"], sorted({task_of(t) for t in run["targets"]})
+    goal_env = f"{body_prefix(body)}AntGoal"
+    skill = where / f"{goal_env}-sac.pt"
+    subprocess.run([sys.executable, str(ROOT / "recipes" / "train_expert_sac.py"), "--env", goal_env,
+                    "--goals-per-episode", "1000", "--total-frames", str(run["frames"]), "--seed", str(run["seed"]),
+                    "--checkpoint-every", "10000", "--final-episodes", str(episodes), "--run-dir", str(where),
+                    "--export", str(skill)], check=True, cwd=ROOT)
+    composed_dir = where / "composed"
+    subprocess.run([sys.executable, str(ROOT / "recipes" / "train_goal_ant.py"), "--body", body,
+                    "--goal-policy", str(skill), "--seed", str(run["seed"]), "--run-dir", str(composed_dir),
+                    "--progress", "false", "--evaluate-composed", *tasks, "--composed-episodes", str(episodes),
+                    "--export-composed", str(composed_dir)], check=True, cwd=ROOT)
+    composed = json.loads((composed_dir / "results.json").read_text())["composed"]
     return {env: {"success": row["success_rate"], "return_mean": row["return_mean"], "episodes": row["episodes"]}
-            for env, row in composed.items()}
+            for env in run["targets"] for row in (composed[env],)}
 
 
 def train_policy(run: dict, where: Path):

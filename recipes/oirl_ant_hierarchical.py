@@ -1,12 +1,14 @@
 """oIRL on Ant-Maze and Ant-Push, direct policy transfer to BigAnt and Amputated Ant (the paper's Table 3).
 
-    python recipes/train_goal_ant.py --body Ant --total-frames 5000000 \
+    python recipes/train_expert_sac.py --env AntGoal --goals-per-episode 1000 --export skill.pt  # the skill
+    python recipes/train_goal_ant.py --body Ant --goal-policy skill.pt \
         --evaluate-composed AntMaze AntPush --export-composed experts/      # the experts (see below)
     python recipes/oirl_ant_hierarchical.py --expert experts/AntMaze.pt experts/AntPush.pt
     python recipes/oirl_ant_hierarchical.py --preset paper --expert experts/AntMaze.pt experts/AntPush.pt
 
 The experts are waypoint experts (:mod:`torchrl_oirl.experts.waypoint`): a goal-reaching Ant locomotion
-policy (PPO on ``AntGoal``'s dense "move toward this point" reward, ``recipes/train_goal_ant.py``) steered
+policy (trained on ``AntGoal``'s dense "move toward this point" reward: SAC, ``recipes/train_expert_sac.py``,
+or PPO, ``recipes/train_goal_ant.py``, which stalled at goal-success 0.16-0.28, ``results/goal_ant/``) steered
 by a planner over the known maze / push layout, instead of the paper's 20M-step PPO on the sparse task
 reward. Bundled ones (``torchrl_oirl/experts/AntMaze.pt``, ``AntPush.pt``) are used when ``--expert`` is
 not given; their ``.json`` holds the command, seed, commit and success rate over 100 episodes.

@@ -30,7 +30,41 @@ def test_hierarchical_ground_truth_is_one_locomotion_run_per_body():
     gt = [r for r in paper_tables.plan() if r["table"] == "hierarchical" and r["method"] == "ground truth"]
     assert {r["body"]: r["targets"] for r in gt} == {
         "BigAnt": ["BigAntMaze", "BigAntPush"], "AmputatedAnt": ["AmputatedAntMaze", "AmputatedAntPush"]}
-    assert paper_tables.run_key(gt[0]) == "hierarchical-ground_truth-BigAnt-s0-f5000000"
+    assert paper_tables.run_key(gt[0]) == "hierarchical-ground_truth-BigAnt-s0-f1000000"
+
+
+def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_body(tmp_path, monkeypatch):
+    """SAC trains the goal-reaching skill on the target body's AntGoal (goals replaced when reached, as the Ant
+    expert's), then train_goal_ant composes that very file with the planner; each command parses with its recipe."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recipes"))
+    from train_expert_sac import PRESETS as SAC_PRESETS, SACExpertConfig
+    from train_goal_ant import PRESETS as GOAL_PRESETS, GoalAntConfig
+
+    from torchrl_oirl.cli import parse_config
+
+    gt = next(r for r in paper_tables.plan() if r["table"] == "hierarchical" and r.get("body") == "AmputatedAnt")
+    calls = []
+
+    def fake_run(cmd, check, cwd):
+        calls.append(cmd[1:])
+        if cmd[1].endswith("train_goal_ant.py"):
+            out = Path(cmd[cmd.index("--run-dir") + 1])
+            out.mkdir(parents=True)
+            composed = {t: {"success_rate": 0.25 * i, "return_mean": 0.5, "episodes": 3} for i, t in enumerate(gt["targets"])}
+            (out / "results.json").write_text(json.dumps({"composed": composed}))
+
+    monkeypatch.setattr(paper_tables.subprocess, "run", fake_run)
+    cells = paper_tables.composed_ground_truth(gt, tmp_path, 3)
+    assert cells == {"AmputatedAntMaze": {"success": 0.0, "return_mean": 0.5, "episodes": 3},
+                     "AmputatedAntPush": {"success": 0.25, "return_mean": 0.5, "episodes": 3}}
+    (sac_script, *sac_argv), (goal_script, *goal_argv) = calls
+    assert sac_script.endswith("train_expert_sac.py") and goal_script.endswith("train_goal_ant.py")
+    sac = parse_config(SACExpertConfig, sac_argv, presets=SAC_PRESETS, quiet=True)
+    assert (sac.env, sac.goals_per_episode, sac.total_frames, sac.seed) == ("AmputatedAntGoal", 1000, gt["frames"], gt["seed"])
+    assert Path(sac.run_dir) == tmp_path  # its checkpoints/latest.pt is what --stash carries to the next machine
+    goal = parse_config(GoalAntConfig, goal_argv, presets=GOAL_PRESETS, quiet=True)
+    assert (goal.body, goal.goal_policy, goal.composed_episodes) == ("AmputatedAnt", sac.export, 3)
+    assert set(goal.evaluate_composed) == {"AntMaze", "AntPush"}
 
 
 def test_report_is_partial_and_reads_records(tmp_path):

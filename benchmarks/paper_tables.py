@@ -14,7 +14,10 @@ Tables (``../shared/paper/oirl.tex``):
   std bands with the expert's return, ``results/paper_tables/locomotion.png``.
 * ``hierarchical`` (``complexResults``): Ant-Maze and Ant-Push with the normal Ant → the same tasks with
   BigAnt / Amputated Ant, success rate; the same rows, 3 seeds, 500 iterations, 100 evaluation episodes.
-  Demonstrations: the bundled waypoint experts (``AntMaze`` / ``AntPush``, :mod:`torchrl_oirl.experts.waypoint`);
+  Demonstrations: the bundled waypoint experts (``AntMaze`` / ``AntPush``, :mod:`torchrl_oirl.experts.waypoint`),
+  themselves the table's first run (issue 17.1: the SAC skill on ``AntGoal`` composed with the planner, bundled as
+  ``torchrl_oirl/experts/<task>.pt`` once its success over 100 episodes reaches 0.9 on the task; the oIRL/AIRL
+  runs wait for it, the driver says so);
   ground truth: the same construction with the goal-reaching locomotion skill trained on the target body
   (SAC on ``<body>AntGoal`` with goals replaced when reached, ``recipes/train_expert_sac.py``, 1M steps — the
   Ant expert's skill and budget — composed with the planner by ``recipes/train_goal_ant.py --goal-policy``; one
@@ -49,6 +52,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import shutil
 import statistics
 import subprocess
 import sys
@@ -59,7 +63,8 @@ from _common import ROOT, command_line, git_head, set_threads
 from run_plan import (append_manifest, load_records, pending_runs, restore_checkpoints, run_workers, stash_checkpoints,
                       write_json_atomic)
 
-from torchrl_oirl.experts.store import expert_path
+from torchrl_oirl.data.demos import atomic_file
+from torchrl_oirl.experts.store import EXPERT_DIR, bundled_experts, expert_path
 from torchrl_oirl.experts.waypoint import body_prefix, task_of
 from torchrl_oirl.runs.curves import learning_curve, mean_curve, plot_curve_panels
 from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
@@ -92,6 +97,9 @@ TABLES = {
     # one run per body gives that body's cells of both tasks
     "hierarchical": {"tasks": {"AntMaze": ["BigAntMaze", "AmputatedAntMaze"], "AntPush": ["BigAntPush", "AmputatedAntPush"]},
                      "seeds": (0, 1, 2), "gt_seeds": (0,), "gt_bodies": ("BigAnt", "AmputatedAnt"),
+                     # the demonstrators are a run of the plan: the same construction on the normal Ant, bundled
+                     # as torchrl_oirl/experts/<task>.pt where its composed success reaches the floor (issue 17.1)
+                     "expert": {"body": "Ant", "seed": 0, "frames": 1_000_000, "floor": 0.9},
                      "frames": 1_024_000, "gt_frames": 1_000_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
@@ -112,6 +120,8 @@ def plan() -> list[dict]:
     """Every run, the maze table first; within a table seed by seed, so early records cover every row."""
     runs = []
     for table, spec in TABLES.items():
+        if "expert" in spec:  # first: the table's oIRL/AIRL runs wait for what it bundles
+            runs.append(expert_run(table))
         for i in range(max(len(spec["seeds"]), len(spec["gt_seeds"]))):
             for source, targets in spec["tasks"].items():
                 if i < len(spec["seeds"]):
@@ -136,6 +146,14 @@ def plan() -> list[dict]:
                                      "targets": [target], "seed": seed, "frames": rt["frames"],
                                      "source_frames": spec["frames"]})
     return runs
+
+
+def expert_run(table: str) -> dict:
+    """The run that builds ``table``'s demonstrators: the composed waypoint expert on its ``expert`` body,
+    evaluated on every source task of the table."""
+    ex = TABLES[table]["expert"]
+    return {"table": table, "method": "expert", "body": ex["body"], "source": ex["body"],
+            "targets": list(TABLES[table]["tasks"]), "seed": ex["seed"], "frames": ex["frames"]}
 
 
 def is_reward_transfer(run: dict) -> bool:
@@ -165,6 +183,15 @@ def held_back(runs: list[dict], floor: float | None = None,
                 count = reasons.get(("reward", src), (0,))[0] + 1
                 reasons[("reward", src)] = (count, f"{run['table']}: {{n}} reward-transfer run(s) wait for {src} "
                                                    f"(its learned reward is bundled when it finishes)")
+            continue
+        if run["method"] in METHODS and "expert" in TABLES[run["table"]] and run["source"] not in bundled_experts():
+            key = (run["table"], run["source"], "waypoint")
+            count = reasons.get(key, (0,))[0] + 1
+            floor_ = TABLES[run["table"]]["expert"]["floor"]
+            reasons[key] = (count, f"{run['table']}: {{n}} run(s) on {run['source']} wait for its bundled expert "
+                                   f"(torchrl_oirl/experts/{run['source']}.pt): the run {run_key(expert_run(run['table']))} "
+                                   f"bundles it once its composed success on {run['source']} reaches {floor_:g} (its "
+                                   f"record says what it reached; below that, train its skill longer)")
             continue
         spec_floor = TABLES[run["table"]].get("expert_floor", {}).get(run["source"])
         need = spec_floor if floor is None or spec_floor is None else floor
@@ -200,12 +227,14 @@ def _cell(res: dict) -> dict:
     return out
 
 
-def composed_ground_truth(run: dict, where: Path, episodes: int) -> dict:
-    """The hierarchical ground truth, built as the Ant expert is: SAC (``recipes/train_expert_sac.py``) trains the
-    goal-reaching locomotion skill on ``<body>AntGoal`` with goals replaced when reached (resuming from ``where``),
-    then ``recipes/train_goal_ant.py --goal-policy`` steers it with the waypoint planner on each target task and
-    measures the composed expert's success over ``episodes`` episodes. Returns ``{target: cell}``; the skill's own
-    AntGoal figures go to ``where/results.json``."""
+def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
+    """The waypoint expert's construction on ``run["body"]`` — the hierarchical table's demonstrators (the normal
+    Ant, :func:`expert_run`) and its ground truth (each target body): SAC (``recipes/train_expert_sac.py``) trains
+    the goal-reaching locomotion skill on ``<body>AntGoal`` with goals replaced when reached (resuming from
+    ``where``), then ``recipes/train_goal_ant.py --goal-policy`` steers it with the waypoint planner on each of
+    ``run["targets"]`` and measures the composed expert's success over ``episodes`` episodes (the experts are
+    written to ``where/composed/<env>.pt``). Returns ``{env: cell}``; the skill's own AntGoal figures are in
+    ``where/results.json``."""
     body, tasks = run["body"], sorted({task_of(t) for t in run["targets"]})
     goal_env = f"{body_prefix(body)}AntGoal"
     skill = where / f"{goal_env}-sac.pt"
@@ -221,6 +250,22 @@ def composed_ground_truth(run: dict, where: Path, episodes: int) -> dict:
     composed = json.loads((composed_dir / "results.json").read_text())["composed"]
     return {env: {"success": row["success_rate"], "return_mean": row["return_mean"], "episodes": row["episodes"]}
             for env in run["targets"] for row in (composed[env],)}
+
+
+def bundle_waypoint_experts(run: dict, where: Path, evals: dict, experts: Path | None = None) -> list[str]:
+    """The expert run's composed experts whose success reaches the table's floor, copied (``.pt`` + ``.json``)
+    into ``experts`` (default: the package's bundled experts, which the oIRL/AIRL runs' demonstrations come
+    from). Returns the envs bundled."""
+    experts = Path(experts or EXPERT_DIR)
+    floor = TABLES[run["table"]]["expert"]["floor"]
+    bundled = []
+    for env, cell in evals.items():
+        if cell["success"] >= floor:
+            for suffix in (".json", ".pt"):  # the .pt last: a bundled expert always has its metadata
+                with atomic_file(experts / f"{env}{suffix}") as tmp:
+                    shutil.copyfile(where / "composed" / f"{env}{suffix}", tmp)
+            bundled.append(env)
+    return bundled
 
 
 def train_policy(run: dict, where: Path):
@@ -319,9 +364,11 @@ def train_one(run: dict, records: Path, run_dir: Path, policies: Path = PAPER_PO
     if is_reward_transfer(run):
         evals = reward_transfer(run, where, policies)
         curve = []
-    elif run["method"] == "ground truth" and "body" in run:
-        evals = composed_ground_truth(run, where, TABLES[run["table"]]["eval_episodes"])
+    elif "body" in run:  # the hierarchical table's expert and ground truth: SAC skill + planner
+        evals = composed_waypoint_run(run, where, TABLES[run["table"]]["eval_episodes"])
         curve = []
+        if run["method"] == "expert":
+            extra["bundled"] = bundle_waypoint_experts(run, where, evals)
     else:
         actor, curve, arch, disc = train_policy(run, where)
         evals = evaluate_run(run, actor)
@@ -450,6 +497,20 @@ def _figure_section(table: str, spec: dict, records: list[dict], args, finished:
             "| env | " + " | ".join(METHODS) + " | expert |", "|---|" + "---|" * (len(METHODS) + 1), *finals, ""]
 
 
+def _expert_line(table: str, spec: dict, found: list[dict]) -> str:
+    """What the table's demonstrators (its expert run) reached, and whether they are bundled."""
+    key, floor = run_key(expert_run(table)), spec["expert"]["floor"]
+    if not found:
+        return (f"Demonstrators: the composed waypoint experts of run `{key}` (SAC skill + planner on the "
+                f"{spec['expert']['body']}); not finished yet — the oIRL/AIRL runs wait for them.")
+    rec = found[0]
+    cells = ", ".join(f"{env} {e['success']:.2f}" for env, e in rec["evals"].items())
+    episodes = "/".join(sorted({str(e["episodes"]) for e in rec["evals"].values()}))
+    return (f"Demonstrators: the composed waypoint experts of run `{key}` (SAC skill + planner on the "
+            f"{spec['expert']['body']}): success {cells} over {episodes} episodes; bundled where ≥ {floor:g}: "
+            f"{', '.join(rec.get('bundled', [])) or 'none'}.")
+
+
 def report(args) -> None:
     """RESULTS.md: each table in the paper's layout (rows: methods, columns: targets), partial until complete."""
     records = load_records(args.records)
@@ -471,6 +532,8 @@ def report(args) -> None:
         lines += [f"## {table} table ({metric} on the target, direct policy transfer) — {state}", "",
                   f"Budget: {spec['frames']} steps per oIRL/AIRL run, {spec['gt_frames']} for ground truth; "
                   f"{spec['eval_episodes']} evaluation episodes per seed.", ""]
+        if "expert" in spec:
+            lines += [_expert_line(table, spec, [r for r in records if run_key(r) == run_key(expert_run(table))]), ""]
         rows = [r for r in records if r["table"] == table and not is_reward_transfer(r)]
         per_seed = []
         for evals, what in (("evals", "deterministic policy"), ("evals_sampled", "sampled (stochastic) policy")):
@@ -558,7 +621,7 @@ def main(argv=None) -> None:
             print(reason, flush=True)
         pending = pending[: args.max_runs] if args.max_runs else pending
         print(f"{len(pending)} pending run(s) to do now; {args.workers} at a time", flush=True)
-        sources = sorted({r["source"] for r in pending if r["method"] != "ground truth" and not is_reward_transfer(r)})
+        sources = sorted({r["source"] for r in pending if r["method"] in METHODS and not is_reward_transfer(r)})
         try:  # every source needs its bundled expert (Ant-Maze / Ant-Push: a waypoint expert): say how to make one
             resolve_experts(sources, ())
         except MissingExpertError as err:

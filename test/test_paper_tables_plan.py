@@ -54,7 +54,7 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
             (out / "results.json").write_text(json.dumps({"composed": composed}))
 
     monkeypatch.setattr(paper_tables.subprocess, "run", fake_run)
-    cells = paper_tables.composed_ground_truth(gt, tmp_path, 3)
+    cells = paper_tables.composed_waypoint_run(gt, tmp_path, 3)
     assert cells == {"AmputatedAntMaze": {"success": 0.0, "return_mean": 0.5, "episodes": 3},
                      "AmputatedAntPush": {"success": 0.25, "return_mean": 0.5, "episodes": 3}}
     (sac_script, *sac_argv), (goal_script, *goal_argv) = calls
@@ -77,7 +77,8 @@ def test_report_is_partial_and_reads_records(tmp_path):
     out = tmp_path / "RESULTS.md"
     paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
     text = out.read_text()
-    assert "## hierarchical table (success on the target, direct policy transfer) — PARTIAL: 1 of 20 runs" in text
+    assert "## hierarchical table (success on the target, direct policy transfer) — PARTIAL: 1 of 21 runs" in text
+    assert "hierarchical-expert-Ant-s0-f1000000` (SAC skill + planner on the Ant); not finished yet" in text
     assert "| AIRL | 0.25 (n=1) [0.28]" in text
 
 
@@ -95,10 +96,55 @@ def test_backfill_leaves_records_without_a_checkpoint_alone(tmp_path, capsys):
 
 def test_a_table_without_its_expert_says_how_to_make_it(tmp_path, monkeypatch):
     monkeypatch.setattr("torchrl_oirl.runs.experts.bundled_experts", lambda: [])
-    with pytest.raises(SystemExit, match=r"(?s)No expert for AntMaze.*train_goal_ant\.py.*--tables"):
-        paper_tables.main(["--tables", "hierarchical", "--records", str(tmp_path / "records"),
+    with pytest.raises(SystemExit, match=r"(?s)No expert for Ant:.*train_expert\.py --env Ant.*--tables"):
+        paper_tables.main(["--tables", "gait", "--records", str(tmp_path / "records"),
                            "--run-dir", str(tmp_path / "runs"), "--out", str(tmp_path / "R.md")])
     assert not (tmp_path / "runs").exists()
+
+
+def test_hierarchical_runs_wait_for_the_plans_own_expert_run(monkeypatch):
+    runs = [r for r in paper_tables.plan() if r["table"] == "hierarchical"]
+    expert = paper_tables.expert_run("hierarchical")
+    assert runs[0] == expert and paper_tables.run_key(expert) == "hierarchical-expert-Ant-s0-f1000000"
+    assert expert["targets"] == ["AntMaze", "AntPush"] and sum(r["method"] == "expert" for r in runs) == 1
+    monkeypatch.setattr(paper_tables, "bundled_experts", lambda: ["AntPush"])
+    ready, reasons = paper_tables.held_back(runs)
+    assert {r["method"] for r in ready} == {"expert", "ground truth", *paper_tables.METHODS}
+    assert all(r["source"] == "AntPush" for r in ready if r["method"] in paper_tables.METHODS)
+    assert len(reasons) == 1 and "9 run(s) on AntMaze wait" in reasons[0]
+    assert "hierarchical-expert-Ant-s0-f1000000" in reasons[0] and "0.9" in reasons[0]
+    monkeypatch.setattr(paper_tables, "bundled_experts", lambda: ["AntMaze", "AntPush"])
+    assert paper_tables.held_back(runs) == (runs, [])
+
+
+def test_expert_run_bundles_only_the_experts_that_reach_the_floor(tmp_path, monkeypatch):
+    experts, records = tmp_path / "experts", tmp_path / "results" / "paper_tables" / "records"
+    monkeypatch.setattr(paper_tables, "EXPERT_DIR", experts)
+    success = {"AntMaze": 0.93, "AntPush": 0.55}
+    real_run = paper_tables.subprocess.run
+
+    def fake_run(cmd, *args, **kwargs):
+        if not cmd[1].endswith(".py"):  # git and the like: the real thing
+            return real_run(cmd, *args, **kwargs)
+        if cmd[1].endswith("train_goal_ant.py"):
+            out = Path(cmd[cmd.index("--export-composed") + 1])
+            out.mkdir(parents=True)
+            for env, x in success.items():
+                (out / f"{env}.pt").write_bytes(env.encode())
+                (out / f"{env}.json").write_text(json.dumps({"success_rate": x}))
+            composed = {env: {"success_rate": x, "return_mean": x, "episodes": 100} for env, x in success.items()}
+            (Path(cmd[cmd.index("--run-dir") + 1]) / "results.json").write_text(json.dumps({"composed": composed}))
+
+    monkeypatch.setattr(paper_tables.subprocess, "run", fake_run)
+    run = paper_tables.expert_run("hierarchical")
+    record = paper_tables.train_one(run, records, tmp_path / "runs")
+    assert record["bundled"] == ["AntMaze"] and record["evals"]["AntPush"]["success"] == 0.55
+    assert sorted(p.name for p in experts.iterdir()) == ["AntMaze.json", "AntMaze.pt"]
+    assert (experts / "AntMaze.pt").read_bytes() == b"AntMaze"
+    out = tmp_path / "RESULTS.md"
+    paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
+    assert ("success AntMaze 0.93, AntPush 0.55 over 100 episodes; bundled where ≥ 0.9: AntMaze"
+            in out.read_text())
 
 
 def test_unfinished_runs_move_through_the_run_cache(tmp_path, capsys):
@@ -154,6 +200,7 @@ def test_runs_wait_for_an_expert_that_reaches_the_tables_floor(tmp_path, monkeyp
         (tmp_path / f"{name}.json").write_text(json.dumps({"final_return_mean": 39.1 if name == "Ant" else 0.9}))
         return tmp_path / f"{name}.pt"
     monkeypatch.setattr(paper_tables, "expert_path", fake_expert)
+    monkeypatch.setattr(paper_tables, "bundled_experts", lambda: ["AntMaze", "AntPush"])  # not what this is about
     runs = [r for r in paper_tables.plan() if not paper_tables.is_reward_transfer(r)]  # those wait for rewards
     ready, reasons = paper_tables.held_back(runs)
     waiting = [r for r in runs if r not in ready]

@@ -153,7 +153,7 @@ def test_missing_expert_names_the_training_command(recipe, tmp_path, capsys, mon
     with pytest.raises(SystemExit) as err:
         _recipe(recipe).main(["--preset", "smoke", *env, "--run-dir", str(tmp_path / "r")])
     msg = str(err.value)
-    how = {"oirl_ant_hierarchical": "recipes/train_goal_ant.py --body Ant --evaluate-composed AntPush",
+    how = {"oirl_ant_hierarchical": "recipes/train_goal_ant.py --body Ant --goal-policy skill.pt --evaluate-composed AntPush",
            "oirl_locomotion": "recipes/train_expert.py --env Walker2d"}[recipe]
     assert f"No expert for {env[1]}" in msg and how in msg
     assert not (tmp_path / "r").exists()  # fails before anything is written or trained

@@ -14,15 +14,18 @@ class MissingExpertError(FileNotFoundError):
 
 def _training_command(env: str) -> str:
     """The command that writes ``experts/<env>.pt``: PPO on the env, or for Ant-Maze / Ant-Push the waypoint
-    expert on a goal-reaching locomotion policy."""
+    expert on a goal-reaching locomotion skill (SAC on ``<body>AntGoal``, then the planner)."""
     from torchrl_oirl.experts.waypoint import maze_task
 
     task = maze_task(env)
     if task is None:
         return f"python recipes/train_expert.py --env {env} --export experts/{env}.pt"
     body = env[: -len(task)] + "Ant"
-    return (f"python recipes/train_goal_ant.py --body {body} --evaluate-composed {task} "
-            f"--export-composed experts/   # writes experts/{env}.pt")
+    goal_env = env[: -len(task)] + "AntGoal"
+    return (f"python recipes/train_expert_sac.py --env {goal_env} --goals-per-episode 1000 --export skill.pt\n"
+            f"  python recipes/train_goal_ant.py --body {body} --goal-policy skill.pt --evaluate-composed {task} "
+            f"--export-composed experts/   # writes experts/{env}.pt\n"
+            f"  (for the paper tables: benchmarks/paper_tables.py --tables hierarchical runs and bundles it)")
 
 
 def resolve_experts(source_envs: Sequence[str], given: Sequence[str]) -> list[str]:

@@ -66,11 +66,11 @@ from run_plan import (append_manifest, load_records, pending_runs, restore_check
 from torchrl_oirl.data.demos import atomic_file
 from torchrl_oirl.experts.store import EXPERT_DIR, bundled_experts, expert_path
 from torchrl_oirl.experts.waypoint import body_prefix, task_of
+from torchrl_oirl.runs.common import policy_arch
 from torchrl_oirl.runs.curves import learning_curve, mean_curve, plot_curve_panels
 from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
-from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl, train_on_learned_reward
-from torchrl_oirl.runs.common import policy_arch
 from torchrl_oirl.runs.methods import GROUND_TRUTH_ROW, method_name
+from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl, train_on_learned_reward
 from torchrl_oirl.runs.paper_policies import PAPER_POLICY_DIR, load_paper_reward, reward_path, save_paper_policy
 from torchrl_oirl.runs.transfer import ground_truth_policy
 

@@ -1,6 +1,8 @@
 """Shared recipe plumbing: per-family defaults (the paper's two hyper-parameter tables), envs, policies."""
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 from typing import Any
 
@@ -65,12 +67,17 @@ def learner_env_params(env_name: str, fixed_horizon: bool) -> dict[str, Any]:
     if env_family(env_name) != "mujoco":
         raise ValueError(f"fixed_horizon applies to MuJoCo bodies that end an episode when they fall (Ant, Walker2d and "
                          f"their variants); {env_name!r} ({env_family(env_name)}) has no such rule: drop --fixed-horizon.")
+    return {"terminate_when_unhealthy": False} if _ends_when_unhealthy(env_name) else {}
+
+
+@functools.lru_cache(maxsize=None)
+def _ends_when_unhealthy(env_name: str) -> bool:
+    """Whether ``env_name``'s episodes end when the body falls (asked of a one-env copy, once per name)."""
     env = make_env(env_name, num_envs=1)
     try:
-        ends_when_unhealthy = hasattr(env, "terminate_when_unhealthy")
+        return hasattr(env, "terminate_when_unhealthy")
     finally:
         env.close()
-    return {"terminate_when_unhealthy": False} if ends_when_unhealthy else {}
 
 
 def policy_arch(env_name: str, **overrides) -> dict[str, Any]:

@@ -465,6 +465,36 @@ def backfill_sampled(records: Path, run_dirs: list[Path]) -> None:
                                                  for env, e in record["evals_sampled"].items()))
 
 
+def _mean_curves(rows: list[dict]) -> dict[str, dict]:
+    """Per method, mean ± std over seeds of the rows' evaluation curves on their source (``curve_eval_return``)."""
+    return {m: mean_curve([[{"frames": f, "r": v} for f, v in r.get("curve_eval_return", ())]
+                           for r in rows if r["method"] == m], "r") for m in METHODS}
+
+
+def _expert_level(env: str) -> float | None:
+    """The bundled expert's own final evaluation (its .json), not a rollout: the report runs no policy."""
+    try:
+        return json.loads(expert_path(env).with_suffix(".json").read_text())["final_return_mean"]
+    except FileNotFoundError:
+        return None
+
+
+def _source_curves_lines(table: str, spec: dict, rows: list[dict], args) -> list[str]:
+    """The oIRL/AIRL runs' learning curves on each source env (where a table's budget and plateau are read),
+    drawn to ``<records>/../<table>_curves.png``; no lines when no run has a curve yet."""
+    panels = {src: _mean_curves([r for r in rows if r["source"] == src and r["method"] in METHODS])
+              for src in spec["tasks"]}
+    if not any(c["frames"] for methods in panels.values() for c in methods.values()):
+        return []
+    refs = {src: {"expert": level} for src in panels if (level := _expert_level(src)) is not None}
+    png = args.records.parent / f"{table}_curves.png"
+    plot_curve_panels(png, panels, "return (deterministic evaluation)",
+                      f"{table} table, on the source env", refs)
+    rel = png.relative_to(args.out.parent) if png.is_relative_to(args.out.parent) else png
+    return [f"Learning curves on the source (deterministic evaluation every 10 iterations, 10 episodes; mean ± std "
+            f"over the finished seeds, the bundled expert's return dashed): ![{table} curves]({rel.as_posix()})", ""]
+
+
 def _figure_section(table: str, spec: dict, records: list[dict], args, finished: int, planned: int) -> list[str]:
     """The locomotion figure: per env, each method's evaluation return against steps (mean ± std over seeds)
     with the expert's level, drawn to ``<records>/../<table>.png``; and the final returns as a table."""
@@ -473,14 +503,12 @@ def _figure_section(table: str, spec: dict, records: list[dict], args, finished:
     for env, source_table in spec["figure"].items():
         rows = [r for r in records if r["table"] == source_table and r["source"] == env and r["method"] in METHODS
                 and not is_reward_transfer(r)]
-        panels[env] = {m: mean_curve([[{"frames": f, "r": v} for f, v in r["curve_eval_return"]]
-                                      for r in rows if r["method"] == m], "r") for m in METHODS}
-        # the bundled expert's own final evaluation (its .json), not a rollout: the report runs no policy
-        level = json.loads(expert_path(env).with_suffix(".json").read_text())["final_return_mean"]
-        refs[env] = {"expert": level}
+        panels[env] = _mean_curves(rows)
+        level = _expert_level(env)
+        refs[env] = {"expert": level} if level is not None else {}
         finals.append(f"| {env} | " + " | ".join(
             _mean_std([r["evals"][env]["return_mean"] for r in rows if r["method"] == m]) + f" (n={sum(r['method'] == m for r in rows)})"
-            for m in METHODS) + f" | {level:.1f} |")
+            for m in METHODS) + (f" | {level:.1f} |" if level is not None else " | – |"))
         per_seed += [[table, r["method"], env, r["seed"], "deterministic policy", r["evals"][env]["return_mean"]]
                      for r in rows]
     png = args.records.parent / f"{table}.png"
@@ -558,6 +586,7 @@ def report(args) -> None:
                  for r in rows for env, e in r["evals"].items() if e.get("options")]
         if usage:
             lines += ["Option usage (deterministic evaluation episodes):", "", *usage, ""]
+        lines += _source_curves_lines(table, spec, rows, args)
         csv_path = args.records.parent / f"{table}_per_seed.csv"
         with open(csv_path, "w", newline="") as f:
             csv.writer(f).writerows([["table", "method", "target", "seed", "policy", metric], *per_seed])

@@ -193,6 +193,26 @@ def test_locomotion_figure_draws_each_methods_curve_with_the_experts_level(tmp_p
     assert "oIRL-2,HalfCheetah,0,deterministic policy,100.0" in (tmp_path / "locomotion_per_seed.csv").read_text()
 
 
+def test_each_tables_source_curves_are_drawn_once_a_run_has_one(tmp_path, monkeypatch):
+    records = tmp_path / "records"
+    records.mkdir()
+    out = tmp_path / "RESULTS.md"
+    paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
+    assert "maze curves" not in out.read_text() and not (tmp_path / "maze_curves.png").exists()
+    drawn = {}
+    monkeypatch.setattr(paper_tables, "plot_curve_panels", lambda path, panels, *a: drawn.update({path.name: (panels, a)}))
+    run = next(r for r in paper_tables.plan() if r["table"] == "maze" and r["method"] == "oIRL-4")
+    record = {**run, "evals": {}, "curve_eval_return": [[20480, 0.0], [40960, 0.9]]}
+    (records / f"{paper_tables.run_key(run)}.json").write_text(json.dumps(record))
+    paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
+    assert "![maze curves](maze_curves.png)" in out.read_text()
+    panels, (_, _, refs) = drawn["maze_curves.png"]
+    assert panels[run["source"]]["oIRL-4"]["mean"] == [0.0, 0.9] and panels[run["source"]]["AIRL"]["frames"] == []
+    expert = json.loads((Path(paper_tables.ROOT) / f"torchrl_oirl/experts/{run['source']}.json").read_text())
+    assert refs[run["source"]] == {"expert": expert["final_return_mean"]}
+    assert "gait_curves.png" not in drawn  # no gait record has a curve here
+
+
 def test_runs_wait_for_an_expert_that_reaches_the_tables_floor(tmp_path, monkeypatch):
     """The gait table's oIRL/AIRL runs wait while the bundled Ant expert is below issue 14.1's 1,000; its
     ground-truth runs (PPO on the target) and the other tables' runs do not."""

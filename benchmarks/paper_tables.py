@@ -156,6 +156,45 @@ def expert_run(table: str) -> dict:
             "targets": list(TABLES[table]["tasks"]), "seed": ex["seed"], "frames": ex["frames"]}
 
 
+def unbundled_experts(records: Path) -> set[str]:
+    """Keys of the finished expert runs that did not bundle every task's expert (below the floor): their
+    checkpoints stay in the run cache, for a run with a larger budget to continue from."""
+    out = set()
+    for table in TABLES:
+        if "expert" in TABLES[table]:
+            key = run_key(expert_run(table))
+            path = records / f"{key}.json"
+            if path.is_file() and set(json.loads(path.read_text()).get("bundled", [])) != set(TABLES[table]["tasks"]):
+                out.add(key)
+    return out
+
+
+def continue_expert_runs(runs: list[dict], run_dir: Path, cache: Path) -> list[str]:
+    """An expert run with a larger budget than an earlier one of the same table, body and seed (its ``frames``
+    raised because the earlier one stayed below the floor) starts from that run's checkpoint — under ``run_dir``
+    or in the run cache, the largest budget first — instead of from scratch: SAC resumes it and trains on to the
+    new budget. Returns ``"<new> from <earlier>"`` per run continued."""
+    out = []
+    for run in runs:
+        if run["method"] != "expert":
+            continue
+        key = run_key(run)
+        if any((d / key / "checkpoints" / "latest.pt").is_file() for d in (run_dir, cache)):
+            continue
+        prefix = key[: key.rindex("-f") + 2]
+        earlier = sorted(((int(p.parent.parent.name[len(prefix):]), p) for d in (cache, run_dir)
+                          for p in d.glob(f"{prefix}*/checkpoints/latest.pt")
+                          if p.parent.parent.name[len(prefix):].isdigit()
+                          and int(p.parent.parent.name[len(prefix):]) < run["frames"]), key=lambda fp: fp[0])
+        if earlier:
+            frames, src = earlier[-1]
+            dst = run_dir / key / "checkpoints" / "latest.pt"
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dst)
+            out.append(f"{key} from {src.parent.parent.name}")
+    return out
+
+
 def is_reward_transfer(run: dict) -> bool:
     """A reward-transfer run (PPO on a target with a source run's learned reward), not a direct-transfer one."""
     return run.get("transfer") == "reward"
@@ -191,7 +230,8 @@ def held_back(runs: list[dict], floor: float | None = None,
             reasons[key] = (count, f"{run['table']}: {{n}} run(s) on {run['source']} wait for its bundled expert "
                                    f"(torchrl_oirl/experts/{run['source']}.pt): the run {run_key(expert_run(run['table']))} "
                                    f"bundles it once its composed success on {run['source']} reaches {floor_:g} (its "
-                                   f"record says what it reached; below that, train its skill longer)")
+                                   f"record says what it reached; below that, raise TABLES[{run['table']!r}]['expert']"
+                                   f"['frames']: the longer run continues from its checkpoint)")
             continue
         spec_floor = TABLES[run["table"]].get("expert_floor", {}).get(run["source"])
         need = spec_floor if floor is None or spec_floor is None else floor
@@ -640,8 +680,9 @@ def main(argv=None) -> None:
         print(f"bundled {len(bundle_finished(args.records, args.run_dir, args.policies))} run(s) into {args.policies}")
         return
     if args.stash:
-        stashed = stash_checkpoints(plan(), args.records, run_key, args.run_dir, args.run_cache)
-        print(f"stashed {len(stashed)} unfinished run(s) into {args.run_cache}: {', '.join(stashed) or '-'}")
+        keep = unbundled_experts(args.records)
+        stashed = stash_checkpoints(plan(), args.records, run_key, args.run_dir, args.run_cache, keep=keep.__contains__)
+        print(f"stashed {len(stashed)} run(s) to resume into {args.run_cache}: {', '.join(stashed) or '-'}")
         return
     if not args.report:
         pending = [r for r in pending_runs(plan(), args.records, run_key) if r["table"] in args.tables]
@@ -657,6 +698,8 @@ def main(argv=None) -> None:
             raise SystemExit(f"{err}\nOr leave that table out (--tables).") from None
         for source in sources:
             expert_demonstrations(source, source, 50, 0)  # fill the demo cache before the workers share it
+        for line in continue_expert_runs(pending, args.run_dir, args.run_cache):
+            print(f"continuing {line}", flush=True)
         restored = restore_checkpoints(pending, run_key, args.run_dir, args.run_cache)
         if restored:
             print(f"resuming {len(restored)} run(s) from {args.run_cache}: {', '.join(restored)}", flush=True)

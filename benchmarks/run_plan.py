@@ -45,15 +45,16 @@ def pending_runs(plan: Sequence[dict], records: Path, key: Callable[[dict], str]
 
 
 def stash_checkpoints(plan: Sequence[dict], records: Path, key: Callable[[dict], str], run_dir: Path,
-                      cache: Path) -> list[str]:
+                      cache: Path, keep: Callable[[str], bool] | None = None) -> list[str]:
     """Copy the checkpoint of every unfinished run of ``plan`` (no record yet, a checkpoint under
     ``run_dir/<key>``) into ``cache/<key>`` (atomically), and drop the cached checkpoints of runs that
-    have finished since. Returns the keys stashed."""
+    have finished since — except those of finished runs for which ``keep(key)`` is true (a longer run
+    continues from them), which are stashed like unfinished ones. Returns the keys stashed."""
     stashed = []
     for run in plan:
         k = key(run)
         cached = cache / k / CHECKPOINT
-        if (records / f"{k}.json").is_file():
+        if (records / f"{k}.json").is_file() and not (keep and keep(k)):
             if cached.is_file():
                 cached.unlink()
                 for d in (cached.parent, cached.parent.parent):

@@ -160,7 +160,7 @@ def test_unfinished_runs_move_through_the_run_cache(tmp_path, capsys):
         ckpt.write_bytes(payload)
     (records / f"{paper_tables.run_key(finished)}.json").write_text("{}")
     paper_tables.main(["--stash", "--records", str(records), "--run-dir", str(run_dir), "--run-cache", str(cache)])
-    assert f"stashed 1 unfinished run(s) into {cache}: {paper_tables.run_key(unfinished)}" in capsys.readouterr().out
+    assert f"stashed 1 run(s) to resume into {cache}: {paper_tables.run_key(unfinished)}" in capsys.readouterr().out
     assert sorted(p.relative_to(cache).as_posix() for p in cache.rglob("*.pt")) == [
         f"{paper_tables.run_key(unfinished)}/checkpoints/latest.pt"]
     from run_plan import restore_checkpoints
@@ -211,6 +211,34 @@ def test_each_tables_source_curves_are_drawn_once_a_run_has_one(tmp_path, monkey
     expert = json.loads((Path(paper_tables.ROOT) / f"torchrl_oirl/experts/{run['source']}.json").read_text())
     assert refs[run["source"]] == {"expert": expert["final_return_mean"]}
     assert "gait_curves.png" not in drawn  # no gait record has a curve here
+
+
+def test_an_expert_run_below_the_floor_is_continued_by_a_longer_one(tmp_path, monkeypatch, capsys):
+    """Its checkpoint stays in the run cache after it finished (not those of finished runs that bundled every
+    expert), and raising the expert budget makes the longer run start from it, not from scratch."""
+    records, run_dir, cache = (tmp_path / d for d in ("records", "runs", "cache"))
+    records.mkdir()
+    run = paper_tables.expert_run("hierarchical")
+    key = paper_tables.run_key(run)
+    (run_dir / key / "checkpoints").mkdir(parents=True)
+    (run_dir / key / "checkpoints" / "latest.pt").write_bytes(b"skill at 1M")
+    (records / f"{key}.json").write_text(json.dumps({**run, "evals": {}, "bundled": ["AntPush"]}))
+    args = ["--records", str(records), "--run-dir", str(run_dir), "--run-cache", str(cache)]
+    paper_tables.main(["--stash", *args])
+    assert (cache / key / "checkpoints" / "latest.pt").read_bytes() == b"skill at 1M"
+    assert paper_tables.unbundled_experts(records) == {key}
+
+    longer = {**run, "frames": 2 * run["frames"]}
+    fresh = tmp_path / "fresh"  # a fresh machine: only the cache
+    assert paper_tables.continue_expert_runs([longer], fresh, cache) == [
+        f"{paper_tables.run_key(longer)} from {key}"]
+    assert (fresh / paper_tables.run_key(longer) / "checkpoints" / "latest.pt").read_bytes() == b"skill at 1M"
+    assert paper_tables.continue_expert_runs([longer], fresh, cache) == []  # it has its own checkpoint now
+    assert paper_tables.continue_expert_runs([run], tmp_path / "other", cache) == []  # its own cache restores it
+
+    (records / f"{key}.json").write_text(json.dumps({**run, "evals": {}, "bundled": ["AntMaze", "AntPush"]}))
+    paper_tables.main(["--stash", *args])  # every expert bundled: nothing left to continue
+    assert not (cache / key).exists() and paper_tables.unbundled_experts(records) == set()
 
 
 def test_runs_wait_for_an_expert_that_reaches_the_tables_floor(tmp_path, monkeypatch):

@@ -60,8 +60,8 @@ import time
 from pathlib import Path
 
 from _common import ROOT, command_line, git_head, set_threads
-from run_plan import (append_manifest, load_records, pending_runs, restore_checkpoints, run_workers, stash_checkpoints,
-                      write_json_atomic)
+from run_plan import (CHECKPOINT, append_manifest, load_records, pending_runs, restore_checkpoints, run_workers,
+                      stash_checkpoints, write_json_atomic)
 
 from torchrl_oirl.data.demos import atomic_file
 from torchrl_oirl.experts.store import EXPERT_DIR, bundled_experts, expert_path
@@ -179,19 +179,21 @@ def continue_expert_runs(runs: list[dict], run_dir: Path, cache: Path) -> list[s
         if run["method"] != "expert":
             continue
         key = run_key(run)
-        if any((d / key / "checkpoints" / "latest.pt").is_file() for d in (run_dir, cache)):
+        if any((d / key / CHECKPOINT).is_file() for d in (run_dir, cache)):
             continue
-        prefix = key[: key.rindex("-f") + 2]
-        earlier = sorted(((int(p.parent.parent.name[len(prefix):]), p) for d in (cache, run_dir)
-                          for p in d.glob(f"{prefix}*/checkpoints/latest.pt")
-                          if p.parent.parent.name[len(prefix):].isdigit()
-                          and int(p.parent.parent.name[len(prefix):]) < run["frames"]), key=lambda fp: fp[0])
+        prefix = key[: key.rindex("-f") + 2]  # the key up to its budget: "<table>-expert-<body>-s<seed>-f"
+        earlier = {}  # budget: checkpoint of an earlier run of this expert
+        for d in (cache, run_dir):  # run_dir last: this machine's checkpoint wins over the cached one
+            for path in d.glob(f"{prefix}*/{CHECKPOINT.as_posix()}"):
+                budget = path.parents[1].name[len(prefix):]
+                if budget.isdigit() and int(budget) < run["frames"]:
+                    earlier[int(budget)] = path
         if earlier:
-            frames, src = earlier[-1]
-            dst = run_dir / key / "checkpoints" / "latest.pt"
+            src = earlier[max(earlier)]
+            dst = run_dir / key / CHECKPOINT
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(src, dst)
-            out.append(f"{key} from {src.parent.parent.name}")
+            out.append(f"{key} from {src.parents[1].name}")
     return out
 
 
@@ -288,8 +290,8 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
                     "--progress", "false", "--evaluate-composed", *tasks, "--composed-episodes", str(episodes),
                     "--export-composed", str(composed_dir)], check=True, cwd=ROOT)
     composed = json.loads((composed_dir / "results.json").read_text())["composed"]
-    return {env: {"success": row["success_rate"], "return_mean": row["return_mean"], "episodes": row["episodes"]}
-            for env in run["targets"] for row in (composed[env],)}
+    return {env: {"success": composed[env]["success_rate"], "return_mean": composed[env]["return_mean"],
+                  "episodes": composed[env]["episodes"]} for env in run["targets"]}
 
 
 def bundle_waypoint_experts(run: dict, where: Path, evals: dict, experts: Path | None = None) -> list[str]:
@@ -357,7 +359,7 @@ def bundle_finished(records: Path, run_dir: Path, policies: Path) -> list[str]:
         complete = bundled.is_file() and (run["method"] == "ground truth" or reward_path(bundled).is_file())
         if run["table"] not in BUNDLED_TABLES or not (records / f"{key}.json").is_file() or complete:
             continue
-        if not (run_dir / key / "checkpoints" / "latest.pt").is_file():
+        if not (run_dir / key / CHECKPOINT).is_file():
             print(f"cannot bundle {key}: no checkpoint under {run_dir / key} (its run directory is gone; rerun it "
                   f"after moving its record away)")
             continue
@@ -491,7 +493,7 @@ def backfill_sampled(records: Path, run_dirs: list[Path]) -> None:
         record = json.loads(path.read_text())
         if "evals_sampled" in record or not samples_policy(record) or "body" in record:
             continue
-        where = next((d / path.stem for d in run_dirs if (d / path.stem / "checkpoints" / "latest.pt").is_file()), None)
+        where = next((d / path.stem for d in run_dirs if (d / path.stem / CHECKPOINT).is_file()), None)
         if where is None:
             print(f"{path.stem}: no checkpoint under {', '.join(map(str, run_dirs))}; left as it is")
             continue
@@ -565,9 +567,10 @@ def _figure_section(table: str, spec: dict, records: list[dict], args, finished:
             "| env | " + " | ".join(METHODS) + " | expert |", "|---|" + "---|" * (len(METHODS) + 1), *finals, ""]
 
 
-def _expert_line(table: str, spec: dict, found: list[dict]) -> str:
-    """What the table's demonstrators (its expert run) reached, and whether they are bundled."""
+def _expert_line(table: str, spec: dict, records: list[dict]) -> str:
+    """What the table's demonstrators (its expert run, among ``records``) reached, and whether they are bundled."""
     key, floor = run_key(expert_run(table)), spec["expert"]["floor"]
+    found = [r for r in records if run_key(r) == key]
     if not found:
         return (f"Demonstrators: the composed waypoint experts of run `{key}` (SAC skill + planner on the "
                 f"{spec['expert']['body']}); not finished yet — the oIRL/AIRL runs wait for them.")
@@ -601,7 +604,7 @@ def report(args) -> None:
                   f"Budget: {spec['frames']} steps per oIRL/AIRL run, {spec['gt_frames']} for ground truth; "
                   f"{spec['eval_episodes']} evaluation episodes per seed.", ""]
         if "expert" in spec:
-            lines += [_expert_line(table, spec, [r for r in records if run_key(r) == run_key(expert_run(table))]), ""]
+            lines += [_expert_line(table, spec, records), ""]
         rows = [r for r in records if r["table"] == table and not is_reward_transfer(r)]
         per_seed = []
         for evals, what in (("evals", "deterministic policy"), ("evals_sampled", "sampled (stochastic) policy")):

@@ -71,6 +71,7 @@ from torchrl_oirl.runs.curves import learning_curve, mean_curve, plot_curve_pane
 from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
 from torchrl_oirl.runs.methods import GROUND_TRUTH_ROW, method_name
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl, train_on_learned_reward
+from torchrl_oirl.runs.option_maps import plot_option_paths
 from torchrl_oirl.runs.paper_policies import PAPER_POLICY_DIR, load_paper_reward, reward_path, save_paper_policy
 from torchrl_oirl.runs.transfer import ground_truth_policy
 
@@ -261,11 +262,18 @@ def run_key(run: dict) -> str:
     return f"{run['table']}-{run['method'].replace(' ', '_')}-{where}-s{run['seed']}-f{run['frames']}"
 
 
+PATH_EPISODES_KEPT = 2
+"""Episodes of the option along the torso's path a record keeps (Ant-Maze / Ant-Push, K > 1), for the plot."""
+
+
 def _cell(res: dict) -> dict:
     out = {"return_mean": res["mean"], "return_std": res["std"], "episodes": res["episodes"]}
-    for key in ("success", "options"):  # success: MiniGrid only (evaluate_on)
+    for key in ("success", "options", "switch_proximity"):  # success: the mazes and the Ant tasks (evaluate_on)
         if key in res:
             out[key] = res[key]
+    if "option_paths" in res:  # a few episodes, to the centimetre: records stay kilobytes
+        out["option_paths"] = [{"xy": [[round(v, 2) for v in xy] for xy in ep["xy"]], "option": ep["option"]}
+                               for ep in res["option_paths"][:PATH_EPISODES_KEPT]]
     return out
 
 
@@ -537,6 +545,36 @@ def _source_curves_lines(table: str, spec: dict, rows: list[dict], args) -> list
             f"over the finished seeds, the bundled expert's return dashed): ![{table} curves]({rel.as_posix()})", ""]
 
 
+def _subgoal_note(cell: dict) -> str:
+    """Ant-Maze / Ant-Push: the share of the switches within half a cell of the planner's sub-goals, and of all
+    steps (what switching at random steps would give); "" elsewhere or without switches."""
+    prox = cell.get("switch_proximity")
+    if not prox or not prox["switches"]:
+        return ""
+    return (f", {100 * prox['near_fraction']:.0f} % of them at the sub-goals ({100 * prox['uniform_fraction']:.0f} % "
+            f"of the steps are)")
+
+
+def _option_paths_lines(table: str, rows: list[dict], args) -> list[str]:
+    """The option along the torso's path (Ant-Maze / Ant-Push), the lowest seed of each K > 1 method on each env,
+    drawn to ``<records>/../<table>_option_paths.png`` with the sub-goals; no lines when no record has paths."""
+    paths, proximity, drawn = {}, {}, set()
+    for r in sorted(rows, key=lambda r: r["seed"]):
+        for env, e in r["evals"].items():
+            if e.get("option_paths") and (r["method"], env) not in drawn:
+                drawn.add((r["method"], env))
+                name = f"{r['method']} s{r['seed']}, {env}"
+                paths[name], proximity[name] = e["option_paths"], e.get("switch_proximity")
+    if not paths:
+        return []
+    png = args.records.parent / f"{table}_option_paths.png"
+    plot_option_paths(png, paths, "option along the torso's path (deterministic evaluation)",
+                      {k: v for k, v in proximity.items() if v})
+    rel = png.relative_to(args.out.parent) if png.is_relative_to(args.out.parent) else png
+    return [f"The option along the torso's path, the sub-goals circled (half a cell): ![{table} option paths]"
+            f"({rel.as_posix()})", ""]
+
+
 def _figure_section(table: str, spec: dict, records: list[dict], args, finished: int, planned: int) -> list[str]:
     """The locomotion figure: per env, each method's evaluation return against steps (mean ± std over seeds)
     with the expert's level, drawn to ``<records>/../<table>.png``; and the final returns as a table."""
@@ -625,10 +663,11 @@ def report(args) -> None:
                                             rows, spec, targets, per_seed)
         usage = [f"- {r['method']} seed {r['seed']} on {env}: shares "
                  f"{'/'.join(f'{100 * x:.0f}' for x in e['options']['option_share'])} %, "
-                 f"{e['options']['switches_per_episode']:.1f} switches per episode"
+                 f"{e['options']['switches_per_episode']:.1f} switches per episode" + _subgoal_note(e)
                  for r in rows for env, e in r["evals"].items() if e.get("options")]
         if usage:
             lines += ["Option usage (deterministic evaluation episodes):", "", *usage, ""]
+        lines += _option_paths_lines(table, rows, args)
         lines += _source_curves_lines(table, spec, rows, args)
         csv_path = args.records.parent / f"{table}_per_seed.csv"
         with open(csv_path, "w", newline="") as f:

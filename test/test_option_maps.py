@@ -1,10 +1,13 @@
-"""The option on the grid cells: evaluate_on's option_map on the MiniGrid mazes and its plot."""
+"""The option on the grid cells (evaluate_on's option_map on the MiniGrid mazes) and along the Ant's path (option_paths,
+switch_proximity on Ant-Maze), their plots and their place in the transfer report."""
 import torch
 
 from torchrl_oirl.modules import make_option_actor_critic
 from torchrl_oirl.runs import make_training_env
 from torchrl_oirl.runs.oirl import evaluate_on, subtask_landmark
 from torchrl_oirl.runs.option_maps import plot_option_maps
+from torchrl_oirl.runs.task import TransferTask, cell_stats
+from torchrl_oirl.runs.transfer_report import option_usage_table
 
 
 def test_option_map_counts_every_step_in_its_cell_and_plots(tmp_path):
@@ -39,7 +42,19 @@ def test_ant_maze_success_and_option_paths(tmp_path):
     for path, trace in zip(res["option_paths"], res["option_traces"]):
         assert len(path["xy"]) == len(path["option"]) == -(-len(trace) // 5)
         assert abs(path["xy"][0][0]) < 0.5 and abs(path["xy"][0][1]) < 0.5  # the start cell is at the origin
-    plot_option_paths(tmp_path / "paths.png", {"random": res["option_paths"]}, "t")
+    # switch proximity over every episode, against the planner's sub-goals (the U's two corners, 6 m away)
+    prox = res["switch_proximity"]
+    assert prox["landmarks"] == [[6.0, 0.0], [6.0, 6.0]] and prox["radius"] == 1.5
+    assert prox["switches"] == sum(sum(a != b for a, b in zip(t[1:], t[:-1])) for t in res["option_traces"])
+    assert prox["uniform_fraction"] == 0.0  # a random Ant stays by the start
+    plot_option_paths(tmp_path / "paths.png", {"random": res["option_paths"]}, "t", {"random": prox})
     assert (tmp_path / "paths.png").stat().st_size > 0
+    # the transfer report keeps both and writes the sub-goal share into the option usage table
+    cell = cell_stats(res)
+    assert cell["option_paths"] == res["option_paths"] and cell["switch_proximity"] == prox
+    task = TransferTask("AntMaze", ["AntMaze"], values={"oIRL": {"AntMaze": cell}})
+    usage = option_usage_table([task], ["AntMaze"])["oIRL"]["AntMaze"]
+    assert (f"{prox['near_fraction']:.2f} at sub-goals (0.00 by chance)" in usage) == (prox["switches"] > 0)
     single, _ = make_option_actor_critic(make_training_env("AntMaze", 1, num_envs=2, seed=0), 1)
-    assert "option_paths" not in evaluate_on("AntMaze", single, 2, seed=0)
+    single_res = evaluate_on("AntMaze", single, 2, seed=0)
+    assert "option_paths" not in single_res and "switch_proximity" not in single_res

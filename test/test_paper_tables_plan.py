@@ -293,3 +293,28 @@ def test_report_keeps_reward_transfer_out_of_the_direct_table(tmp_path):
     assert "| AIRL | 70.00 (n=1) [-11.6], 0.35 of GT |" in text  # the direct cell: the reward run is not in it
     assert "| AIRL | 50.00 (n=1), 0.25 of GT | – (n=0) |" in text
     assert "gait,AIRL,BigAnt,0,reward transfer,50.0" in (tmp_path / "gait_per_seed.csv").read_text()
+
+
+def test_hierarchical_records_keep_option_paths_compact_and_report_the_sub_goals(tmp_path):
+    path = {"xy": [[0.123456, 0.0], [5.987654, 0.5], [6.01, 5.9]], "option": [0, 1, 1]}
+    res = {"mean": 0.0, "std": 0.0, "episodes": 100, "success": 0.5, "returns": [0.0], "option_traces": [[0, 1]],
+           "options": {"option_share": [0.25, 0.75], "switches_per_episode": 1.0},
+           "option_paths": [path] * 5,
+           "switch_proximity": {"landmarks": [[6.0, 0.0], [6.0, 6.0]], "radius": 1.5, "switches": 4,
+                                "near_fraction": 0.75, "uniform_fraction": 0.2}}
+    cell = paper_tables._cell(res)
+    assert "option_traces" not in cell and "returns" not in cell  # the record stays kilobytes
+    assert len(cell["option_paths"]) == paper_tables.PATH_EPISODES_KEPT
+    assert cell["option_paths"][0]["xy"] == [[0.12, 0.0], [5.99, 0.5], [6.01, 5.9]]
+    records = tmp_path / "records"
+    records.mkdir()
+    run = next(r for r in paper_tables.plan() if r["table"] == "hierarchical" and r["method"] == "oIRL-2")
+    (records / f"{paper_tables.run_key(run)}.json").write_text(json.dumps(
+        {**run, "evals": {env: cell for env in [run["source"], *run["targets"]]}}))
+    out = tmp_path / "RESULTS.md"
+    paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
+    text = out.read_text()
+    assert (f"- oIRL-2 seed {run['seed']} on {run['source']}: shares 25/75 %, 1.0 switches per episode, 75 % of them "
+            f"at the sub-goals (20 % of the steps are)") in text
+    assert "![hierarchical option paths](hierarchical_option_paths.png)" in text
+    assert (tmp_path / "hierarchical_option_paths.png").stat().st_size > 0

@@ -135,14 +135,18 @@ def test_oirl_ant_hierarchical(tmp_path, capsys):
     expert = save_expert(tmp_path / "AntMaze.pt", actor, env_name="AntMaze", arch=arch, metadata={"seed": 0})
     root = tmp_path / "hier"
     res = _recipe("oirl_ant_hierarchical").main(["--preset", "smoke", "--tasks", "AntMaze", "--bodies", "Amputated",
-                                                 "--expert", str(expert), "--run-dir", str(root), "--options", "1",
+                                                 "--expert", str(expert), "--run-dir", str(root), "--options", "2",
                                                  *FAST])
     out = capsys.readouterr().out
-    assert "AmputatedAntMaze" in out and "AIRL (K=1, depth 0)" in out
-    assert res["direct_transfer"]["AIRL (K=1, depth 0)"].keys() == {"AmputatedAntMaze"}  # the paper's columns: targets
-    assert res["tasks"][0]["direct_transfer"]["AIRL (K=1, depth 0)"].keys() == {"AntMaze", "AmputatedAntMaze"}
+    assert "AmputatedAntMaze" in out and "oIRL (K=2, depth 1)" in out
+    assert (root / "option_paths.png").stat().st_size > 0  # the option along the torso's path, with the sub-goals
+    # the usage table's share of switches at the sub-goals: an untrained Ant stays by the start, 6 m from them
+    assert "at sub-goals (0.00 by chance)" in res["option_usage_table"]
+    row = "oIRL (K=2, depth 1)"
+    assert res["direct_transfer"][row].keys() == {"AmputatedAntMaze"}  # the paper's columns: targets
+    assert res["tasks"][0]["direct_transfer"][row].keys() == {"AntMaze", "AmputatedAntMaze"}
     _check_common_outputs(root)
-    _check_training_run(root / "AntMaze" / "K1-depth0")
+    _check_training_run(root / "AntMaze" / "K2-depth1")
 
 
 @pytest.mark.parametrize("recipe", ["oirl_ant_hierarchical", "oirl_locomotion"])

@@ -6,9 +6,12 @@ The expert is a composition, as a roboticist would build it::
           │                                                                       │
           └──► the Ant's 105 entries ──► goal_observation_from_ant(·, torso, waypoint) ──► locomotion policy ──► action
 
-* the **locomotion policy** is a PPO policy (an :class:`~torchrl_oirl.modules.OptionActor` with one
-  option) trained on :class:`~torchrl_oirl.envs.ant_goal.AntGoalEnv`'s dense "move toward this point"
-  reward (``recipes/train_goal_ant.py``), one per body (``AntGoal``, ``BigAntGoal``, ``AmputatedAntGoal``);
+* the **locomotion policy** is an :class:`~torchrl_oirl.modules.OptionActor` with one option trained on
+  :class:`~torchrl_oirl.envs.ant_goal.AntGoalEnv`'s dense "move toward this point" reward, one per body
+  (``AntGoal``, ``BigAntGoal``, ``AmputatedAntGoal``): SAC with goals replaced when reached
+  (``recipes/train_expert_sac.py --goals-per-episode 1000``, what the paper-table plan runs) or PPO
+  (``recipes/train_goal_ant.py``, which stalled at goal success 0.16–0.28 here); ``train_goal_ant.py
+  --goal-policy`` composes either with the planner;
 * the **planner** knows the layout of :mod:`torchrl_oirl.envs.ant_maze` and is a pure function of the
   current state (no memory, so the expert is a Markov policy and restored states replay exactly): it
   follows a route through the maze's cells with pure pursuit, the waypoint being the point
@@ -288,6 +291,26 @@ class WaypointPlanner:
             raise TypeError(f"WaypointPlanner.for_env needs an AntMazeEnv / AntPushEnv, got {type(base).__name__}.")
         task = "AntPush" if isinstance(base, AntPushEnv) else "AntMaze"
         return cls(task, maze_scaling=base.maze_scaling, **kwargs)
+
+    def subgoals(self) -> torch.Tensor:
+        """The sub-task boundaries ``[L, 2]`` (metres): every point where a route turns or a route ends or
+        begins, but the start and the goal — on Ant-Maze the two corners of the U, on Ant-Push the two turns
+        before the block, the end of the push and the turn after it. Options that carry sub-tasks should
+        switch near these (:func:`~torchrl_oirl.trainers.option_stats.switch_proximity`).
+
+        Example:
+            >>> WaypointPlanner("AntMaze").subgoals().tolist()
+            [[6.0, 0.0], [6.0, 6.0]]
+            >>> WaypointPlanner("AntPush").subgoals().tolist()
+            [[-8.0, 0.0], [-8.0, 8.0], [8.0, 8.0], [0.0, 8.0]]
+        """
+        ends = [torch.as_tensor(p, dtype=torch.float64) for p in (next(iter(self.routes.values()))[0], self.goal)]
+        points: list[torch.Tensor] = []
+        for route in self.routes.values():
+            for point in route:
+                if not any(torch.equal(point, q) for q in points + ends):
+                    points.append(point)
+        return torch.stack(points)
 
     def cleared(self, block_xy: torch.Tensor) -> torch.Tensor:
         """Ant-Push: bool ``[...]``, the block has been pushed out of the passage."""

@@ -12,7 +12,7 @@ from torchrl_oirl.envs import make_env
 from torchrl_oirl.envs.learned_reward import LearnedRewardTransform
 from torchrl_oirl.envs.option_carry import make_option_env
 from torchrl_oirl.experts import expert_path, load_expert
-from torchrl_oirl.experts.waypoint import maze_task, success_fn
+from torchrl_oirl.experts.waypoint import WaypointPlanner, maze_task, success_fn
 from torchrl_oirl.modules import ConvMLPEncoder, OptionAIRLDiscriminator, OptionPosterior
 from torchrl_oirl.objectives import OIRLLoss, PPOCLoss, RecursiveDiscriminatorLoss
 from torchrl_oirl.runs.option_settings import OptionSettings
@@ -176,7 +176,9 @@ def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: b
     (:func:`~torchrl_oirl.trainers.option_stats.option_cell_counts`) and whether switches fall within 2 cells
     of the sub-task boundary (:func:`subtask_landmark`, :func:`~torchrl_oirl.trainers.option_stats.switch_proximity`);
     on Ant-Maze / Ant-Push with K > 1 ``option_paths``: the torso's path and the option along it, for the
-    first episodes (:func:`~torchrl_oirl.runs.option_maps.plot_option_paths`).
+    first episodes (:func:`~torchrl_oirl.runs.option_maps.plot_option_paths`), and ``switch_proximity``: whether
+    the switches of all episodes fall within half a cell of the planner's sub-goals
+    (:meth:`~torchrl_oirl.experts.waypoint.WaypointPlanner.subgoals`: the route's turns, the push's end).
 
     A pure function of ``(actor, env_name, episodes, seed, deterministic)``: the env is seeded with ``seed``
     and so is the policy's sampling (option choices and terminations, which stay sampled in deterministic
@@ -185,6 +187,7 @@ def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: b
     landmark = subtask_landmark(env_name) if actor.num_options > 1 else None
     judge = _goal_test(env)
     ant_paths = actor.num_options > 1 and maze_task(env_name) is not None
+    planner = WaypointPlanner.for_env(env) if ant_paths else None  # its sub-goals: where options might switch
     trace_key = "sim_state" if landmark is not None else "observation" if ant_paths else None
     # the policy's own draws (options, terminations; with deterministic=False the actions) from a generator
     # seeded by ``seed`` too, not the caller's: the same (policy, env, seed) gives the same episodes
@@ -217,6 +220,12 @@ def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: b
         out["option_paths"] = [
             {"xy": obs[::5, :2].tolist(), "option": trace[::5]}
             for obs, trace in zip(res["key_traces"][:OPTION_TRACES_KEPT], res["option_traces"])]
+        # do the switches fall at the route's turns and the push's end (within half a cell)?
+        subgoals, radius = planner.subgoals(), planner.maze_scaling / 2
+        out["switch_proximity"] = {
+            "landmarks": subgoals.tolist(), "radius": radius,
+            **switch_proximity(res["option_traces"], [obs[:, :2] for obs in res["key_traces"]], subgoals,
+                               radius=radius, norm=2)}
     return out
 
 

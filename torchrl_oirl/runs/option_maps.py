@@ -61,15 +61,18 @@ def plot_option_maps(path: str | Path, option_maps: dict[str, dict], title: str)
     plt.close(fig)
 
 
-def plot_option_paths(path: str | Path, option_paths: dict[str, list[dict]], title: str) -> None:
+def plot_option_paths(path: str | Path, option_paths: dict[str, list[dict]], title: str,
+                      proximity: dict[str, dict] | None = None) -> None:
     """One panel per entry: the torso's path of each traced episode, each segment coloured by the option
     in use, a cross at each switch — whether switches line up with the sub-goals (the maze's corners,
-    the block) is read off the picture."""
+    the block) is read off the picture. ``proximity[name]`` (``evaluate_on``'s ``switch_proximity``, optional)
+    draws the sub-goals with their radius and puts the share of switches near them in the title."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.patches import Circle
 
     panels = {name: eps for name, eps in option_paths.items() if eps}
     if not panels:
@@ -88,11 +91,19 @@ def plot_option_paths(path: str | Path, option_paths: dict[str, list[dict]], tit
             ax.scatter(xy[at, 0], xy[at, 1], marker="x", s=12, color="k", lw=0.8)
             ax.scatter(xy[:1, 0], xy[:1, 1], marker="o", s=10, color="k")
         ax.set_aspect("equal")
-        ax.set_title(f"{name}\n{len(episodes)} episodes, {switches} switches (every 5th step)", fontsize=7)
+        label = f"{name}\n{len(episodes)} episodes, {switches} switches (every 5th step)"
+        prox = (proximity or {}).get(name)
+        if prox:
+            for x, y in prox["landmarks"]:
+                ax.add_patch(Circle((x, y), prox["radius"], fill=False, lw=0.8, ls="--", ec="0.4"))
+            near = "–" if prox["switches"] == 0 else f"{prox['near_fraction']:.2f}"
+            label += (f"\nall episodes: {prox['switches']} switches, {near} at sub-goals "
+                      f"(random {prox['uniform_fraction']:.2f})")
+        ax.set_title(label, fontsize=7)
         ax.tick_params(labelsize=6)
     handles = [plt.Line2D([], [], color=cmap(i), label=f"option {i}") for i in range(k)]
     fig.legend(handles=handles, loc="lower center", ncol=k, fontsize=7)
-    fig.suptitle(title, fontsize=9)
+    fig.suptitle(title, fontsize=9, wrap=True)  # one panel is narrower than the title
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

@@ -31,9 +31,12 @@ def _cell(v: dict, digits: int) -> str:
     return f"{v['mean']:.{digits}f} ± {v['std']:.{digits}f}"
 
 
-def _usage_cell(stats: dict) -> str:
+def _usage_cell(stats: dict, proximity: dict | None = None) -> str:
     shares = "/".join(f"{100 * x:.0f}" for x in stats["option_share"])
-    return f"{shares} % · {stats['switches_per_episode']:.1f} sw"
+    cell = f"{shares} % · {stats['switches_per_episode']:.1f} sw"
+    if proximity and proximity["switches"]:  # Ant-Maze / Ant-Push: switches at the sub-goals, against chance
+        cell += f" · {proximity['near_fraction']:.2f} at sub-goals ({proximity['uniform_fraction']:.2f} by chance)"
+    return cell
 
 
 def paper_policy_table(tasks: Sequence[TransferTask], columns: Sequence[str], digits: int = 1) -> str:
@@ -75,13 +78,14 @@ def paper_policy_usage_table(tasks: Sequence[TransferTask], columns: Sequence[st
 
 def option_usage_table(tasks: Sequence[TransferTask], columns: Sequence[str]) -> dict[str, dict[str, str]]:
     """``rows[method][env]``: share of steps per option and switches per episode of the evaluation
-    episodes behind each cell of the transfer table (methods with K > 1 only)."""
+    episodes behind each cell of the transfer table (methods with K > 1 only); on Ant-Maze / Ant-Push also the
+    share of the switches within half a cell of the planner's sub-goals, beside the share of all steps there."""
     rows: dict[str, dict[str, str]] = {}
     for task in tasks:
         for row, cells in task.values.items():
             for env, v in cells.items():
                 if env in columns and "options" in v:
-                    rows.setdefault(row, {})[env] = _usage_cell(v["options"])
+                    rows.setdefault(row, {})[env] = _usage_cell(v["options"], v.get("switch_proximity"))
     return rows
 
 
@@ -115,7 +119,8 @@ def write_transfer_report(root: str | Path, cfg, tasks: Sequence[TransferTask], 
                                                 "(ground-truth return)")
     usage = option_usage_table(tasks, columns)
     usage_text = format_table(usage, columns, "Option usage in those episodes: % of steps per option, switches "
-                                              "per episode") if usage else ""
+                                              "per episode (Ant-Maze / Ant-Push: and the share of switches at "
+                                              "the sub-goals)") if usage else ""
     paper_text = paper_policy_table(tasks, columns, digits)
     paper_usage = paper_policy_usage_table(tasks, columns)
     paper_usage_text = format_table(paper_usage, columns, "Option usage of the paper-budget policies in those "
@@ -146,7 +151,9 @@ def write_transfer_report(root: str | Path, cfg, tasks: Sequence[TransferTask], 
              for env, cell in cells.items() if env in columns and cell.get("option_paths")}
     if paths:  # Ant-Maze / Ant-Push: the option along the torso's path
         plots.append(root / "option_paths.png")
-        plot_option_paths(plots[-1], paths, "option along the torso's path in the evaluation episodes")
+        proximity = {f"{row}, {env}": cell["switch_proximity"] for task in tasks for row, cells in task.values.items()
+                     for env, cell in cells.items() if env in columns and cell.get("switch_proximity")}
+        plot_option_paths(plots[-1], paths, "option along the torso's path in the evaluation episodes", proximity)
     log_plots(plots, cfg.logger)
     result = {
         "config": asdict(cfg), "command": recipe_command(), "commit": git_commit(),

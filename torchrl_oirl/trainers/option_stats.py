@@ -45,22 +45,28 @@ def option_batch_stats(batch: TensorDictBase, num_options: int, keys: OptionKeys
     return out
 
 
-def switch_proximity(option_traces: list[list[int]], positions: list[torch.Tensor], landmark: tuple[int, int],
-                     radius: int = 2) -> dict[str, float]:
-    """Do options switch at a sub-task boundary? Switches within ``radius`` cells (Manhattan) of ``landmark``.
+def switch_proximity(option_traces: list[list[int]], positions: list[torch.Tensor], landmark,
+                     radius: float = 2, norm: int = 1) -> dict[str, float]:
+    """Do options switch at a sub-task boundary? Switches within ``radius`` of a landmark.
 
-    ``positions[e]`` is episode ``e``'s ``[T, 2]`` agent cells, aligned with ``option_traces[e]`` (a switch at
-    step t: the option at t differs from the one at t − 1, so it happens in the cell of step t).
-    Returns ``switches``, ``near_fraction`` (share of the switches near the landmark) and ``uniform_fraction``
-    (the share of all steps t ≥ 1 near it: what switching at random steps would give); ``near_fraction`` is
+    ``positions[e]`` is episode ``e``'s ``[T, 2]`` positions (grid cells, or the Ant's torso in metres),
+    aligned with ``option_traces[e]`` (a switch at step t: the option at t differs from the one at t − 1, so
+    it happens at the position of step t). ``landmark`` is one point ``(x, y)`` or several ``[[x, y], ...]``
+    (near: within ``radius`` of any of them); ``norm`` the distance: 1 (Manhattan, grid cells) or 2 (Euclidean).
+    Returns ``switches``, ``near_fraction`` (share of the switches near a landmark) and ``uniform_fraction``
+    (the share of all steps t ≥ 1 near one: what switching at random steps would give); ``near_fraction`` is
     NaN without switches.
 
     Example:
         >>> pos = [torch.tensor([[0, 0], [1, 0], [2, 0], [3, 0]])]
         >>> switch_proximity([[0, 0, 1, 1]], pos, landmark=(2, 0), radius=0)
         {'switches': 1, 'near_fraction': 1.0, 'uniform_fraction': 0.3333333333333333}
+        >>> switch_proximity([[0, 0, 0, 1]], pos, landmark=[(3.0, 0.0), (0.0, 0.5)], radius=0.5, norm=2)
+        {'switches': 1, 'near_fraction': 1.0, 'uniform_fraction': 0.3333333333333333}
     """
-    target = torch.tensor(landmark)
+    if norm not in (1, 2):
+        raise ValueError(f"norm must be 1 (Manhattan) or 2 (Euclidean), got {norm!r}.")
+    targets = torch.as_tensor(landmark, dtype=torch.float64).reshape(-1, 2)
     near_switch = switches = near_steps = steps = 0
     for trace, pos in zip(option_traces, positions):
         if len(trace) != len(pos):
@@ -68,7 +74,9 @@ def switch_proximity(option_traces: list[list[int]], positions: list[torch.Tenso
         if len(trace) < 2:
             continue
         option = torch.tensor(trace)
-        near = (pos[1:].long() - target).abs().sum(-1) <= radius
+        gap = torch.as_tensor(pos[1:], dtype=torch.float64).reshape(-1, 1, 2) - targets  # [T-1, L, 2]
+        dist = gap.abs().sum(-1) if norm == 1 else gap.norm(dim=-1)
+        near = (dist <= radius).any(-1)
         switched = option[1:] != option[:-1]
         switches += int(switched.sum())
         near_switch += int((switched & near).sum())

@@ -88,8 +88,11 @@ TABLES = {
              # issue 14.1's target (the SAC one returns 1462.6, the former PPO one 39.1; --expert-floor changes the bar)
              "expert_floor": {"Ant": 1000.0},
              # beyond the paper: reward transfer, a fresh PPO policy on each target trained on the learned reward
-             # of a finished source run (its bundled rewards/<run>.pt), evaluated on the target's own reward
-             "reward_transfer": {"seeds": (0, 1), "frames": 1_000_000},
+             # of a finished source run (its bundled rewards/<run>.pt), evaluated on the target's own reward (and
+             # rule). It trains at a fixed horizon: the state-only reward is recovered up to a constant, and the
+             # bundled ones are below zero on every state measured (benchmarks/learned_reward_level.py), so on a
+             # body whose episode ends when it falls they would pay PPO to fall at once
+             "reward_transfer": {"seeds": (0, 1), "frames": 1_000_000, "fixed_horizon": True},
              # gaitResults: AIRL / oIRL-2 / oIRL-4 / ground truth, return on the target body
              "paper": {"BigAnt": (-11.6, 4.7, -1.7, 142.9), "AmputatedAnt": (134.3, 122.6, 167.1, 335.4)}},
     # the demonstrations come from the bundled waypoint experts (AntMaze.pt / AntPush.pt, issue 17);
@@ -145,7 +148,7 @@ def plan() -> list[dict]:
                     for target in targets:
                         runs.append({"table": table, "method": method, "transfer": "reward", "source": source,
                                      "targets": [target], "seed": seed, "frames": rt["frames"],
-                                     "source_frames": spec["frames"]})
+                                     "source_frames": spec["frames"], "fixed_horizon": rt["fixed_horizon"]})
     return runs
 
 
@@ -397,13 +400,15 @@ def samples_policy(run: dict) -> bool:
 def reward_transfer(run: dict, where: Path, policies: Path) -> dict:
     """PPO (one option) on the run's target, rewarded by the source run's bundled learned reward (the K > 1 heads
     weighed by its option selector, :func:`~torchrl_oirl.runs.oirl.train_on_learned_reward`; resumes from
-    ``where``), evaluated on the target's own reward over the table's episodes."""
+    ``where``; the training envs at a fixed horizon if ``run["fixed_horizon"]``), evaluated on the target's own
+    reward and rule over the table's episodes."""
     actor, disc = load_paper_reward(policies / run["source"] / f"{run_key(source_run(run))}.pt")
     target = run["targets"][0]
     res = train_on_learned_reward(target_env=target, discriminator=disc,
                                   option_selector=actor.selector if actor.num_options > 1 else None,
                                   total_frames=run["frames"], seed=run["seed"], run_dir=where,
-                                  eval_episodes=TABLES[run["table"]]["eval_episodes"], progress=False)
+                                  eval_episodes=TABLES[run["table"]]["eval_episodes"], progress=False,
+                                  fixed_horizon=run["fixed_horizon"])
     return {target: {"return_mean": res["mean"], "return_std": res["std"], "episodes": res["episodes"]}}
 
 
@@ -477,8 +482,10 @@ def _reward_transfer_lines(rt_rows: list[dict], rows: list[dict], spec: dict, ta
     """Beyond the paper: the reward-transfer table (PPO on each target with a source run's learned reward),
     mean ± std over seeds beside the fraction of the ground truth (``rows``: the table's direct-transfer records)."""
     rt = spec["reward_transfer"]
+    horizon = (" at a fixed horizon (the training episodes run to the time limit when the body falls)"
+               if rt.get("fixed_horizon") else "")
     lines = [f"Beyond the paper, reward transfer: PPO ({rt['frames']} steps) on each target trained on a source run's "
-             f"learned reward (seeds {', '.join(map(str, rt['seeds']))}), return on the target's own reward "
+             f"learned reward{horizon} (seeds {', '.join(map(str, rt['seeds']))}), return on the target's own reward "
              f"({spec['eval_episodes']} episodes):", "", "| method | " + " | ".join(targets) + " |",
              "|---|" + "---|" * len(targets)]
     gt_means = _ground_truth_means(rows, targets, "evals", "return_mean")

@@ -152,3 +152,21 @@ def test_learned_reward_is_bundled_beside_the_policy(tmp_path):
     gt_path = paper_tables.bundle_policy(gt, *_actor(1, 2), _record(), tmp_path)
     with pytest.raises(FileNotFoundError, match="no bundled learned reward.*--bundle"):
         load_paper_reward(gt_path)
+
+
+def test_learned_reward_env_pays_g_of_the_state_at_the_chosen_horizon():
+    from torchrl_oirl.modules import OptionAIRLDiscriminator
+    from torchrl_oirl.runs.oirl import learned_reward_env
+
+    torch.manual_seed(0)
+    disc = OptionAIRLDiscriminator(105, num_options=2).eval()
+    terminating = learned_reward_env("Ant", disc, num_envs=2)
+    fixed = learned_reward_env("Ant", disc, num_envs=2, fixed_horizon=True)
+    assert terminating.base_env.terminate_when_unhealthy and not fixed.base_env.terminate_when_unhealthy
+    td = fixed.rollout(3)
+    with torch.no_grad():  # no selector: the plain mean of the heads' g_ω(s_t), s_t the state acted in
+        expected = disc.reward([td["observation"]]).mean(-1, keepdim=True)
+    assert torch.allclose(td["next", "reward"], expected)
+    assert not torch.equal(td["next", "reward"], td["next", "env_reward"])  # the env's own reward is kept beside it
+    with pytest.raises(ValueError, match="drop --fixed-horizon"):
+        learned_reward_env(ENV, OptionAIRLDiscriminator(4, num_options=1), fixed_horizon=True)

@@ -267,6 +267,7 @@ def test_reward_transfer_waits_for_its_source_runs_learned_reward(tmp_path):
     src = paper_tables.source_run(run)
     assert paper_tables.run_key(src) == "gait-oIRL-2-Ant-s0-f1024000"
     assert paper_tables.run_key(run) == "gait-oIRL-2-reward-BigAnt-s0-f1000000"
+    assert all(r["fixed_horizon"] for r in rt)  # a reward negative on every state must not pay PPO to fall
     ready, reasons = paper_tables.held_back([run], policies=tmp_path)
     assert ready == [] and "wait for gait-oIRL-2-Ant-s0-f1024000" in reasons[0]
     reward = tmp_path / "Ant" / "rewards" / "gait-oIRL-2-Ant-s0-f1024000.pt"

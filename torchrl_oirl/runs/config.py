@@ -63,9 +63,10 @@ class OIRLTrainingConfig:
                 "compilation; float rounding differs from eager)"})
     progress: bool = field(default=True, metadata={"help": "progress bars"})
     fixed_horizon: bool = field(default=False, metadata={
-        "help": "the learner's own envs (collection, lookahead) run every episode to its time limit instead of ending "
-                "it when the body falls (imitation's seals setting: no survival bias, results/survival_bias/); "
-                "evaluation keeps each env's own termination. MuJoCo bodies only"})
+        "help": "the learner's own envs (collection, lookahead, and reward transfer's training on the targets) run "
+                "every episode to its time limit instead of ending it when the body falls (imitation's seals "
+                "setting: no survival bias, results/survival_bias/); evaluation keeps each env's own termination. "
+                "MuJoCo bodies only"})
     paper_policies: bool = field(default=True, metadata={
         "help": "also evaluate the paper-budget policies bundled for the source env (torchrl_oirl/paper_policies) "
                 "and print their table beside this run's rows"})
@@ -109,8 +110,9 @@ def validate_training_fields(cfg) -> None:
         for name in ("source_env", "env"):
             if isinstance(getattr(cfg, name, None), str):
                 learner_env_params(getattr(cfg, name), True)
-        for env in getattr(cfg, "envs", ()) or ():
-            learner_env_params(env, True)
+        for name in ("envs", "targets"):  # the targets: reward transfer trains on them
+            for env in getattr(cfg, name, ()) or ():
+                learner_env_params(env, True)
     if cfg.lookahead_weighting not in LOOKAHEAD_WEIGHTINGS:
         raise ValueError(f"lookahead_weighting must be one of {LOOKAHEAD_WEIGHTINGS}, got {cfg.lookahead_weighting!r}")
     if not cfg.disc_lr > 0:

@@ -30,8 +30,8 @@ from torchrl_oirl.trainers.option_stats import option_cell_counts, switch_proxim
 from torchrl_oirl.trainers.oirl_hook import DiscriminatorHook
 from torchrl_oirl.trainers.option_diversity import OptionDiversityHook
 
-__all__ = ["expert_demonstrations", "make_discriminator", "make_option_posterior", "build_oirl", "train_oirl", "evaluate_on", "train_on_learned_reward",
-           "default_cache_dir"]
+__all__ = ["expert_demonstrations", "make_discriminator", "make_option_posterior", "build_oirl", "train_oirl", "evaluate_on", "learned_reward_env",
+           "train_on_learned_reward", "default_cache_dir"]
 
 
 OPTION_TRACES_KEPT = 8
@@ -229,22 +229,44 @@ def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: b
     return out
 
 
+def learned_reward_env(target_env: str, discriminator, option_selector=None, *, num_envs: int | None = None,
+                       fixed_horizon: bool = False) -> EnvBase:
+    """``target_env`` (one option, the trainer's transforms) rewarded by the learned Σ_ω π_Ω(ω|s) g_ω(s)
+    (:class:`~torchrl_oirl.envs.learned_reward.LearnedRewardTransform`; the plain mean over the heads without
+    ``option_selector``), the env's own reward kept as ``"env_reward"``.
+
+    ``fixed_horizon``: a body that ends its episode when it falls runs every episode to its time limit instead
+    (:func:`~torchrl_oirl.runs.common.learner_env_params`). AIRL's state-only reward is recovered up to a
+    constant, which changes nothing at a fixed horizon but everything when falling ends the episode: a reward
+    that is negative everywhere (the gait table's are: ``benchmarks/learned_reward_level.py``) then pays the
+    policy to fall at once.
+
+    Example:
+        >>> from torchrl_oirl.modules import OptionAIRLDiscriminator
+        >>> env = learned_reward_env("Ant", OptionAIRLDiscriminator(105, num_options=1), num_envs=2, fixed_horizon=True)
+        >>> env.base_env.terminate_when_unhealthy, env.rollout(3)["next", "env_reward"].shape
+        (False, torch.Size([2, 3, 1]))
+    """
+    n_envs = num_envs or family_defaults(target_env).num_envs
+    base = make_env(target_env, num_envs=n_envs, **learner_env_params(target_env, fixed_horizon))
+    reward = LearnedRewardTransform(discriminator, option_selector,
+                                    mode="option_weighted" if option_selector is not None else "mean")
+    env = make_option_env(base, 1)
+    env.insert_transform(0, reward)  # learned reward first, so RewardSum sums it (no nested envs)
+    return env
+
+
 def train_on_learned_reward(*, target_env: str, discriminator, option_selector, total_frames: int, seed: int,
                             run_dir: str | Path, eval_episodes: int, progress: bool = True,
-                            logger: str = "csv") -> dict[str, float]:
-    """Reward transfer: a fresh PPO policy on ``target_env`` trained on Σ_ω π_Ω(ω|s) g_ω(s),
-    evaluated on the target's ground-truth reward."""
+                            logger: str = "csv", fixed_horizon: bool = False) -> dict[str, float]:
+    """Reward transfer: a fresh PPO policy on ``target_env`` trained on Σ_ω π_Ω(ω|s) g_ω(s)
+    (:func:`learned_reward_env`, with ``fixed_horizon`` in the training envs only), evaluated on the target's
+    ground-truth reward with its own rule."""
     discriminator = discriminator.eval()
     seed_everything(seed)  # before the policy's networks
-    n_envs = family_defaults(target_env).num_envs
 
     def env_fn():
-        base = make_env(target_env, num_envs=n_envs)
-        reward = LearnedRewardTransform(discriminator, option_selector,
-                                        mode="option_weighted" if option_selector is not None else "mean")
-        env = make_option_env(base, 1)
-        env.insert_transform(0, reward)  # learned reward first, so RewardSum sums it (no nested envs)
-        return env
+        return learned_reward_env(target_env, discriminator, option_selector, fixed_horizon=fixed_horizon)
 
     actor, critic, _ = build_policy(env_fn(), 1, target_env)
     trainer = OnPolicyTrainer(

@@ -164,7 +164,8 @@ def add_reward_transfer(cfg, task: TransferTask, learned: dict[str, tuple[Any, A
                 target_env=target, discriminator=discriminator,
                 option_selector=actor.selector if actor.num_options > 1 else None, total_frames=frames,
                 seed=cfg.seed, run_dir=Path(root) / "reward_transfer" / f"K{actor.num_options}-{target}",
-                eval_episodes=cfg.eval_episodes, progress=cfg.progress, logger=cfg.logger)
+                eval_episodes=cfg.eval_episodes, progress=cfg.progress, logger=cfg.logger,
+                fixed_horizon=getattr(cfg, "fixed_horizon", False))
 
 
 def add_paper_policy_rows(cfg, task: TransferTask) -> None:

@@ -104,6 +104,10 @@ TABLES = {
                      # the demonstrators are a run of the plan: the same construction on the normal Ant, bundled
                      # as torchrl_oirl/experts/<task>.pt where its composed success reaches the floor (issue 17.1)
                      "expert": {"body": "Ant", "seed": 0, "frames": 1_000_000, "floor": 0.9},
+                     # the SAC skill's healthy bonus (gymnasium's, not the paper's 0.05): the composed experts failed
+                     # by ending episodes with the torso above the Ant's healthy range (results/goal_ant/), which this
+                     # makes cost ~100 in value; the Ant's skill switched to it at 370k steps (its record's configs)
+                     "skill_healthy_reward": 1.0,
                      "frames": 1_024_000, "gt_frames": 1_000_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
@@ -283,7 +287,8 @@ def _cell(res: dict) -> dict:
 def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     """The waypoint expert's construction on ``run["body"]`` — the hierarchical table's demonstrators (the normal
     Ant, :func:`expert_run`) and its ground truth (each target body): SAC (``recipes/train_expert_sac.py``) trains
-    the goal-reaching locomotion skill on ``<body>AntGoal`` with goals replaced when reached (resuming from
+    the goal-reaching locomotion skill on ``<body>AntGoal`` with goals replaced when reached and the table's
+    ``skill_healthy_reward`` (resuming from
     ``where``), then ``recipes/train_goal_ant.py --goal-policy`` steers it with the waypoint planner on each of
     ``run["targets"]`` and measures the composed expert's success over ``episodes`` episodes (the experts are
     written to ``where/composed/<env>.pt``). Returns ``{env: cell}``; the skill's own AntGoal figures are in
@@ -292,7 +297,8 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     goal_env = f"{body_prefix(body)}AntGoal"
     skill = where / f"{goal_env}-sac.pt"
     subprocess.run([sys.executable, str(ROOT / "recipes" / "train_expert_sac.py"), "--env", goal_env,
-                    "--goals-per-episode", "1000", "--total-frames", str(run["frames"]), "--seed", str(run["seed"]),
+                    "--goals-per-episode", "1000", "--healthy-reward", str(TABLES[run["table"]]["skill_healthy_reward"]),
+                    "--total-frames", str(run["frames"]), "--seed", str(run["seed"]),
                     "--checkpoint-every", "10000", "--final-episodes", str(episodes), "--run-dir", str(where),
                     "--export", str(skill)], check=True, cwd=ROOT)
     composed_dir = where / "composed"

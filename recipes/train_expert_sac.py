@@ -84,6 +84,11 @@ class SACExpertConfig:
     goals_per_episode: int = field(default=0, metadata={
         "help": "AntGoal envs: goals to reach per episode (0 = the env's own, 1). More teaches the skill to chain "
                 "goals, which a waypoint expert needs (a one-goal skill reached 3 chained goals in 5 of 10 episodes)"})
+    healthy_reward: float | None = field(default=None, metadata={
+        "help": "bodies with a healthy bonus (Ant, AntGoal and their variants): the bonus per step alive; default the "
+                "env's own (the paper's 0.05). Gymnasium's 1.0 makes ending the episode (torso out of its healthy "
+                "height range) cost ~100 in value: the AntGoal skill of the waypoint experts trains with it. Needs "
+                "--goals-per-episode > 1 on AntGoal (one goal: reaching it would end the episode and forgo the bonus)"})
     max_episode_steps: int = field(default=0, metadata={"help": "episode horizon; 0 = the env's own (Ant: 1000). "
                                                                 "Shorter only for quick checks"})
     eval_every: int = field(default=20_000, metadata={"help": "frames between deterministic evaluations (0 = none)"})
@@ -125,6 +130,15 @@ class SACExpertConfig:
         if self.goals_per_episode and not self.env.endswith("AntGoal"):
             raise ValueError(f"goals_per_episode applies to the AntGoal envs (AntGoal, BigAntGoal, ...), not "
                              f"{self.env!r}; leave it at 0.")
+        if self.healthy_reward is not None:
+            if not math.isfinite(self.healthy_reward):
+                raise ValueError(f"healthy_reward must be a finite number, got {self.healthy_reward}.")
+            # one goal per episode: reaching it ends the episode, forgoing up to healthy / (1 − γ) of bonus, which
+            # must stay below AntGoal's success reward (10) or the skill is paid to avoid its goal
+            if self.env.endswith("AntGoal") and self.goals_per_episode <= 1 and self.healthy_reward > 10 * (1 - self.gamma):
+                raise ValueError(f"healthy_reward {self.healthy_reward} with one goal per episode pays the skill to "
+                                 f"avoid its goal (reaching it ends the episode and the bonus); pass "
+                                 f"--goals-per-episode 1000 (goals replaced when reached) or leave healthy_reward unset.")
         if family_defaults(self.env).distribution == "categorical":  # an unknown env raises its own clear error
             raise ValueError(f"env {self.env!r} has a discrete action space. SAC needs a continuous action space; "
                              f"use recipes/train_expert.py (PPO).")
@@ -237,6 +251,8 @@ def main(argv=None) -> dict:
     env_params = {"max_episode_steps": cfg.max_episode_steps} if cfg.max_episode_steps else {}
     if cfg.goals_per_episode:
         env_params["goals_per_episode"] = cfg.goals_per_episode
+    if cfg.healthy_reward is not None:  # an env without a healthy bonus refuses it, naming what it accepts
+        env_params["healthy_reward"] = cfg.healthy_reward
     env = make_training_env(cfg.env, 1, num_envs=cfg.num_envs, seed=cfg.seed, **env_params)
     eval_env = make_training_env(cfg.env, 1, num_envs=min(cfg.eval_episodes, 10), **env_params)
     seed_everything(cfg.seed)  # before the networks: their initial weights come from torch's generator

@@ -162,6 +162,8 @@ def test_rerun_resumes_from_the_checkpoint(toy_run):
     ({"env": "LavaCrossing-M"}, r"'LavaCrossing-M' has a discrete action space"),
     ({"goals_per_episode": 3}, r"goals_per_episode applies to the AntGoal envs .* not 'Ant'; leave it at 0"),
     ({"env": "AntGoal", "goals_per_episode": -1}, r"goals_per_episode must be >= 0, got -1"),
+    ({"env": "AntGoal", "healthy_reward": 1.0}, r"pays the skill to avoid its goal.*--goals-per-episode 1000"),
+    ({"healthy_reward": float("nan")}, r"healthy_reward must be a finite number"),
 ])
 def test_bad_settings_name_the_field_and_the_fix(kw, message):
     cfg = sac.SACExpertConfig(**kw)
@@ -174,6 +176,13 @@ def test_bad_settings_on_the_command_line_are_usage_errors(capsys):
         sac.main(["--env", "GridWorld"])
     assert err.value.code == 2
     assert "SAC needs a continuous action space; use recipes/train_expert.py (PPO)" in capsys.readouterr().err
+
+
+def test_healthy_reward_reaches_the_env(tmp_path):
+    ok = sac.SACExpertConfig(env="AntGoal", goals_per_episode=1000, healthy_reward=1.0)
+    ok.validate()  # goals replaced when reached: the bonus no longer competes with reaching them
+    with pytest.raises(TypeError, match=r"Unknown parameter\(s\) \['healthy_reward'\] for environment 'HalfCheetah'"):
+        sac.main(["--preset", "smoke", "--env", "HalfCheetah", "--healthy-reward", "1", "--run-dir", str(tmp_path)])
 
 
 def test_presets_parse():

@@ -285,9 +285,14 @@ def test_evaluate_success_counts_episodes():
     res = evaluate_success(env, WaypointExpert(WaypointPlanner("AntMaze"), policy), 3)
     assert res["success"].shape == (3,) and res["success_rate"] == 0.0
     assert res["lengths"].tolist() == [5, 5, 5]
-    assert res["endings"] == {"success": 0, "fell": 0, "timed_out_upside_down": 0, "timed_out": 3}
+    assert res["endings"] == {"success": 0, "fell": 0, "too_high": 0, "timed_out_upside_down": 0, "timed_out": 3}
     goal = make_training_env("AntGoal", 1, num_envs=2, seed=0, max_episode_steps=5)
     assert evaluate_success(goal, policy, 2)["success"].tolist() == [False, False]
+    # the torso starts at z ≈ 0.75: above a (0.2, 0.5) healthy range the episode ends "too_high", below (0.9, 2) "fell"
+    for z_range, ending in (((0.2, 0.5), "too_high"), ((0.9, 2.0), "fell")):
+        env = make_training_env("AntGoal", 1, num_envs=2, seed=0, healthy_z_range=z_range)
+        endings = evaluate_success(env, policy, 2)["endings"]
+        assert endings[ending] == 2 and sum(endings.values()) == 2, (z_range, endings)
 
 
 def test_an_upside_down_torso_is_told_from_an_upright_one():

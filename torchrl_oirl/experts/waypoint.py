@@ -534,9 +534,10 @@ def success_fn(env: EnvBase) -> Callable[[torch.Tensor], torch.Tensor]:
     raise TypeError(f"No success definition for {type(base).__name__} (AntGoal, AntMaze and AntPush have one).")
 
 
-#: How an episode of :func:`evaluate_success` ended: at its goal; before the horizon otherwise (the torso left the
-#: healthy range: it fell or jumped); at the horizon upside down (the torso's z-axis pointing down); at the horizon.
-ENDINGS = ("success", "fell", "timed_out_upside_down", "timed_out")
+#: How an episode of :func:`evaluate_success` ended: at its goal; before the horizon otherwise, the torso below the
+#: healthy range (fell) or above it (too high: a bounding or rearing gait lifts the Ant's torso past z = 1.0); at the
+#: horizon upside down (the torso's z-axis pointing down); at the horizon.
+ENDINGS = ("success", "fell", "too_high", "timed_out_upside_down", "timed_out")
 
 
 def _upside_down(base: MujocoBatchEnv, sim_state: torch.Tensor) -> torch.Tensor:
@@ -545,6 +546,11 @@ def _upside_down(base: MujocoBatchEnv, sim_state: torch.Tensor) -> torch.Tensor:
     at = _state_offset(base.model, mujoco.mjtState.mjSTATE_QPOS)
     quat = sim_state[..., at + 3:at + 7].double()
     return (1 - 2 * (quat[..., 1] ** 2 + quat[..., 2] ** 2)) < 0
+
+
+def _torso_z(base: MujocoBatchEnv, sim_state: torch.Tensor) -> torch.Tensor:
+    """``[...]`` the torso's height (``qpos[2]``) in ``sim_state``."""
+    return sim_state[..., _state_offset(base.model, mujoco.mjtState.mjSTATE_QPOS) + 2].double()
 
 
 @torch.no_grad()
@@ -566,7 +572,9 @@ def evaluate_success(env: EnvBase, policy, num_episodes: int, *, deterministic: 
     success = judge(res["finals"]).reshape(-1).bool()
     early = res["lengths"] < base.max_episode_steps
     flipped = _upside_down(base, res["finals"]).reshape(-1)
-    masks = (success, ~success & early, ~success & ~early & flipped, ~success & ~early & ~flipped)
+    too_high = _torso_z(base, res["finals"]).reshape(-1) > base.healthy_z_range[1]
+    masks = (success, ~success & early & ~too_high, ~success & early & too_high, ~success & ~early & flipped,
+             ~success & ~early & ~flipped)
     return {"returns": res["returns"], "lengths": res["lengths"],
             "success": success, "success_rate": float(success.double().mean()),
             "endings": {name: int(m.sum()) for name, m in zip(ENDINGS, masks)}}

@@ -22,7 +22,8 @@ def _training_command(env: str) -> str:
         return f"python recipes/train_expert.py --env {env} --export experts/{env}.pt"
     body = env[: -len(task)] + "Ant"
     goal_env = env[: -len(task)] + "AntGoal"
-    return (f"python recipes/train_expert_sac.py --env {goal_env} --goals-per-episode 1000 --export skill.pt\n"
+    return (f"python recipes/train_expert_sac.py --env {goal_env} --goals-per-episode 1000 --healthy-reward 1.0 "
+            f"--export skill.pt\n"
             f"  python recipes/train_goal_ant.py --body {body} --goal-policy skill.pt --evaluate-composed {task} "
             f"--export-composed experts/   # writes experts/{env}.pt\n"
             f"  (for the paper tables: benchmarks/paper_tables.py --tables hierarchical runs and bundles it)")

@@ -106,7 +106,7 @@ TABLES = {
                      "expert": {"body": "Ant", "seed": 0, "frames": 1_000_000, "floor": 0.9},
                      # the SAC skill's healthy bonus (gymnasium's, not the paper's 0.05): the composed experts failed
                      # by ending episodes with the torso above the Ant's healthy range (results/goal_ant/), which this
-                     # makes cost ~100 in value; the Ant's skill switched to it at 370k steps (its record's configs)
+                     # makes cost ~100 in value; the Ant's skill switched to it at 380k steps (its record's configs)
                      "skill_healthy_reward": 1.0,
                      "frames": 1_024_000, "gt_frames": 1_000_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,

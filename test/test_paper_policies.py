@@ -170,3 +170,26 @@ def test_learned_reward_env_pays_g_of_the_state_at_the_chosen_horizon():
     assert not torch.equal(td["next", "reward"], td["next", "env_reward"])  # the env's own reward is kept beside it
     with pytest.raises(ValueError, match="drop --fixed-horizon"):
         learned_reward_env(ENV, OptionAIRLDiscriminator(4, num_options=1), fixed_horizon=True)
+
+
+def test_learned_reward_level_measures_each_bundled_reward_on_each_body(tmp_path):
+    import shutil
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    spec = importlib.util.spec_from_file_location("learned_reward_level", ROOT / "benchmarks" / "learned_reward_level.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    with pytest.raises(SystemExit, match="no learned reward bundled under"):
+        bench.main(["--policies", str(tmp_path), "--out", str(tmp_path / "none.json")])
+    key = "gait-AIRL-Ant-s0-f1024000"  # one bundled policy with its learned reward, copied
+    (tmp_path / "Ant" / "rewards").mkdir(parents=True)
+    src = ROOT / "torchrl_oirl" / "paper_policies" / "Ant"
+    for rel in (f"{key}.pt", f"{key}.json", f"rewards/{key}.pt"):
+        shutil.copyfile(src / rel, tmp_path / "Ant" / rel)
+    out = bench.main(["--policies", str(tmp_path), "--steps", "4", "--num-envs", "2", "--out", str(tmp_path / "l.json")])
+    level = out["rewards"][key]
+    assert list(level) == ["Ant", "BigAnt", "AmputatedAnt"]
+    for per in level.values():
+        assert set(per) == {"random actions", "Ant expert"}
+        assert all(s["steps"] == 8 and 0.0 <= s["positive"] <= 1.0 and s["std"] >= 0 for s in per.values())
+    assert json.loads((tmp_path / "l.json").read_text())["rewards"] == out["rewards"]

@@ -164,6 +164,14 @@ def expert_run(table: str) -> dict:
             "targets": list(TABLES[table]["tasks"]), "seed": ex["seed"], "frames": ex["frames"]}
 
 
+def gating_first(runs: list[dict]) -> list[dict]:
+    """``runs`` with those that other runs wait for first (a table's expert run: its oIRL/AIRL runs are held back
+    until it bundles the experts), the rest in the plan's order. The plan lists the tables one after the other, so
+    without this the hierarchical expert — the longest serial chain of the plan — would wait for every table before
+    it; first, it takes one worker while the other works through the tables."""
+    return sorted(runs, key=lambda r: r["method"] != "expert")  # stable: the plan's order otherwise
+
+
 def unbundled_experts(records: Path) -> set[str]:
     """Keys of the finished expert runs that did not bundle every task's expert (below the floor): their
     checkpoints stay in the run cache, for a run with a larger budget to continue from."""
@@ -488,10 +496,10 @@ def _reward_transfer_lines(rt_rows: list[dict], rows: list[dict], spec: dict, ta
     """Beyond the paper: the reward-transfer table (PPO on each target with a source run's learned reward),
     mean ± std over seeds beside the fraction of the ground truth (``rows``: the table's direct-transfer records)."""
     rt = spec["reward_transfer"]
-    horizon = (" at a fixed horizon (the training episodes run to the time limit when the body falls)"
+    horizon = (", at a fixed horizon (its training episodes run to the time limit when the body falls)"
                if rt.get("fixed_horizon") else "")
-    lines = [f"Beyond the paper, reward transfer: PPO ({rt['frames']} steps) on each target trained on a source run's "
-             f"learned reward{horizon} (seeds {', '.join(map(str, rt['seeds']))}), return on the target's own reward "
+    lines = [f"Beyond the paper, reward transfer: PPO ({rt['frames']} steps, seeds {', '.join(map(str, rt['seeds']))}) "
+             f"on each target trained on a source run's learned reward{horizon}; return on the target's own reward "
              f"({spec['eval_episodes']} episodes):", "", "| method | " + " | ".join(targets) + " |",
              "|---|" + "---|" * len(targets)]
     gt_means = _ground_truth_means(rows, targets, "evals", "return_mean")
@@ -744,6 +752,7 @@ def main(argv=None) -> None:
         pending, waiting = held_back(pending, args.expert_floor, args.policies)
         for reason in waiting:
             print(reason, flush=True)
+        pending = gating_first(pending)
         pending = pending[: args.max_runs] if args.max_runs else pending
         print(f"{len(pending)} pending run(s) to do now; {args.workers} at a time", flush=True)
         sources = sorted({r["source"] for r in pending if r["method"] in METHODS and not is_reward_transfer(r)})

@@ -320,3 +320,12 @@ def test_hierarchical_records_keep_option_paths_compact_and_report_the_sub_goals
             f"at the sub-goals (20 % of the steps are)") in text
     assert "![hierarchical option paths](hierarchical_option_paths.png)" in text
     assert (tmp_path / "hierarchical_option_paths.png").stat().st_size > 0
+
+
+def test_the_expert_run_that_others_wait_for_goes_first():
+    plan = paper_tables.plan()
+    pending = [r for r in plan if r["table"] in ("gait", "hierarchical")]
+    ordered = paper_tables.gating_first(pending)
+    assert ordered[0] == paper_tables.expert_run("hierarchical")  # one worker on the longest serial chain
+    rest = [r for r in pending if r["method"] != "expert"]
+    assert ordered[1:] == rest and rest[0]["table"] == "gait"  # the other worker keeps the plan's order

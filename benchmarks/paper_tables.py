@@ -65,7 +65,7 @@ from run_plan import (CHECKPOINT, append_manifest, load_records, pending_runs, r
 
 from torchrl_oirl.data.demos import atomic_file
 from torchrl_oirl.experts.store import EXPERT_DIR, bundled_experts, expert_path
-from torchrl_oirl.experts.waypoint import body_prefix, task_of
+from torchrl_oirl.experts.waypoint import WaypointPlanner, body_prefix, task_of
 from torchrl_oirl.runs.common import policy_arch
 from torchrl_oirl.runs.curves import learning_curve, mean_curve, plot_curve_panels
 from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
@@ -579,18 +579,19 @@ def _subgoal_note(cell: dict) -> str:
 def _option_paths_lines(table: str, rows: list[dict], args) -> list[str]:
     """The option along the torso's path (Ant-Maze / Ant-Push), the lowest seed of each K > 1 method on each env,
     drawn to ``<records>/../<table>_option_paths.png`` with the sub-goals; no lines when no record has paths."""
-    paths, proximity, drawn = {}, {}, set()
+    paths, proximity, walls, drawn = {}, {}, {}, set()
     for r in sorted(rows, key=lambda r: r["seed"]):
         for env, e in r["evals"].items():
             if e.get("option_paths") and (r["method"], env) not in drawn:
                 drawn.add((r["method"], env))
                 name = f"{r['method']} s{r['seed']}, {env}"
                 paths[name], proximity[name] = e["option_paths"], e.get("switch_proximity")
+                walls[name] = WaypointPlanner(env).walls().tolist()
     if not paths:
         return []
     png = args.records.parent / f"{table}_option_paths.png"
     plot_option_paths(png, paths, "option along the torso's path (deterministic evaluation)",
-                      {k: v for k, v in proximity.items() if v})
+                      {k: v for k, v in proximity.items() if v}, walls)
     rel = png.relative_to(args.out.parent) if png.is_relative_to(args.out.parent) else png
     return [f"The option along the torso's path, the sub-goals circled (half a cell): ![{table} option paths]"
             f"({rel.as_posix()})", ""]

@@ -2,6 +2,7 @@
 switch_proximity on Ant-Maze), their plots and their place in the transfer report."""
 import torch
 
+from torchrl_oirl.experts.waypoint import WaypointPlanner
 from torchrl_oirl.modules import make_option_actor_critic
 from torchrl_oirl.runs import make_training_env
 from torchrl_oirl.runs.oirl import evaluate_on, subtask_landmark
@@ -47,7 +48,10 @@ def test_ant_maze_success_and_option_paths(tmp_path):
     assert prox["landmarks"] == [[6.0, 0.0], [6.0, 6.0]] and prox["radius"] == 1.5
     assert prox["switches"] == sum(sum(a != b for a, b in zip(t[1:], t[:-1])) for t in res["option_traces"])
     assert prox["uniform_fraction"] == 0.0  # a random Ant stays by the start
-    plot_option_paths(tmp_path / "paths.png", {"random": res["option_paths"]}, "t", {"random": prox})
+    walls = WaypointPlanner("AntMaze").walls()
+    assert len(walls) == 25 - 7 and bool((walls[:, 2:] > walls[:, :2]).all())  # the 5x5 U-maze: 7 free cells
+    plot_option_paths(tmp_path / "paths.png", {"random": res["option_paths"]}, "t", {"random": prox},
+                      {"random": walls.tolist()})
     assert (tmp_path / "paths.png").stat().st_size > 0
     # the transfer report keeps both and writes the sub-goal share into the option usage table
     cell = cell_stats(res)

@@ -312,6 +312,18 @@ class WaypointPlanner:
                     points.append(point)
         return torch.stack(points)
 
+    def walls(self) -> torch.Tensor:
+        """The maze's wall cells ``[W, 4]`` as ``(x_min, y_min, x_max, y_max)`` in world metres (for plots).
+
+        Example:
+            >>> WaypointPlanner("AntMaze").walls()[:2].tolist()  # the bottom row of the U-maze's frame
+            [[-4.5, -4.5, -1.5, -1.5], [-1.5, -4.5, 1.5, -1.5]]
+        """
+        structure = _ENV_CLASSES[self.task].STRUCTURE
+        (ri, rj), s = _cells(structure, "r")[0], self.maze_scaling
+        return torch.tensor([[(j - rj - 0.5) * s, (i - ri - 0.5) * s, (j - rj + 0.5) * s, (i - ri + 0.5) * s]
+                             for i, j in _cells(structure, 1)], dtype=torch.float64)
+
     def cleared(self, block_xy: torch.Tensor) -> torch.Tensor:
         """Ant-Push: bool ``[...]``, the block has been pushed out of the passage."""
         return block_xy[..., 0] >= float(self.block_start[0]) + self.clear_fraction * self.maze_scaling

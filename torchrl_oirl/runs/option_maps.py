@@ -62,17 +62,18 @@ def plot_option_maps(path: str | Path, option_maps: dict[str, dict], title: str)
 
 
 def plot_option_paths(path: str | Path, option_paths: dict[str, list[dict]], title: str,
-                      proximity: dict[str, dict] | None = None) -> None:
+                      proximity: dict[str, dict] | None = None, walls: dict[str, list] | None = None) -> None:
     """One panel per entry: the torso's path of each traced episode, each segment coloured by the option
     in use, a cross at each switch — whether switches line up with the sub-goals (the maze's corners,
     the block) is read off the picture. ``proximity[name]`` (``evaluate_on``'s ``switch_proximity``, optional)
-    draws the sub-goals with their radius and puts the share of switches near them in the title."""
+    draws the sub-goals with their radius and puts the share of switches near them in the title; ``walls[name]``
+    (:meth:`~torchrl_oirl.experts.waypoint.WaypointPlanner.walls`, optional) the maze's wall cells."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    from matplotlib.patches import Circle
+    from matplotlib.patches import Circle, Rectangle
 
     panels = {name: eps for name, eps in option_paths.items() if eps}
     if not panels:
@@ -81,6 +82,8 @@ def plot_option_paths(path: str | Path, option_paths: dict[str, list[dict]], tit
     cmap = plt.get_cmap("tab10", max(k, 2))
     fig, axes = _panels(plt, len(panels), width=3.4)
     for ax, (name, episodes) in zip(axes, panels.items()):
+        for x0, y0, x1, y1 in (walls or {}).get(name, ()):
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.85", lw=0))
         switches = 0
         for ep in episodes:
             xy, opt = np.asarray(ep["xy"], dtype=float), np.asarray(ep["option"])

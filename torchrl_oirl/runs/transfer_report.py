@@ -8,6 +8,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Sequence
 
+from torchrl_oirl.experts.waypoint import WaypointPlanner
 from torchrl_oirl.runs.common import git_commit
 from torchrl_oirl.runs.curves import learning_curve
 from torchrl_oirl.runs.entry import recipe_command
@@ -153,7 +154,10 @@ def write_transfer_report(root: str | Path, cfg, tasks: Sequence[TransferTask], 
         plots.append(root / "option_paths.png")
         proximity = {f"{row}, {env}": cell["switch_proximity"] for task in tasks for row, cells in task.values.items()
                      for env, cell in cells.items() if env in columns and cell.get("switch_proximity")}
-        plot_option_paths(plots[-1], paths, "option along the torso's path in the evaluation episodes", proximity)
+        walls = {f"{row}, {env}": WaypointPlanner(env).walls().tolist() for task in tasks
+                 for row, cells in task.values.items() for env in cells if f"{row}, {env}" in paths}
+        plot_option_paths(plots[-1], paths, "option along the torso's path in the evaluation episodes", proximity,
+                          walls)
     log_plots(plots, cfg.logger)
     result = {
         "config": asdict(cfg), "command": recipe_command(), "commit": git_commit(),

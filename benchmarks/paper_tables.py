@@ -92,7 +92,9 @@ TABLES = {
              # rule). It trains at a fixed horizon: the state-only reward is recovered up to a constant, and the
              # bundled ones are below zero on every state measured (benchmarks/learned_reward_level.py), so on a
              # body whose episode ends when it falls they would pay PPO to fall at once
-             "reward_transfer": {"seeds": (0, 1), "frames": 1_000_000, "fixed_horizon": True},
+             # And standardised (mean 0, std 1 over random-action steps on the target): the PPO settings assume
+             # rewards of order one; at -12 +- 3 per step the first runs' policy scale collapsed to NaN by 230k steps
+             "reward_transfer": {"seeds": (0, 1), "frames": 1_000_000, "fixed_horizon": True, "standardize": True},
              # gaitResults: AIRL / oIRL-2 / oIRL-4 / ground truth, return on the target body
              "paper": {"BigAnt": (-11.6, 4.7, -1.7, 142.9), "AmputatedAnt": (134.3, 122.6, 167.1, 335.4)}},
     # the demonstrations come from the bundled waypoint experts (AntMaze.pt / AntPush.pt, issue 17);
@@ -152,7 +154,8 @@ def plan() -> list[dict]:
                     for target in targets:
                         runs.append({"table": table, "method": method, "transfer": "reward", "source": source,
                                      "targets": [target], "seed": seed, "frames": rt["frames"],
-                                     "source_frames": spec["frames"], "fixed_horizon": rt["fixed_horizon"]})
+                                     "source_frames": spec["frames"], "fixed_horizon": rt["fixed_horizon"],
+                                     "standardize": rt["standardize"]})
     return runs
 
 
@@ -422,7 +425,7 @@ def reward_transfer(run: dict, where: Path, policies: Path) -> dict:
                                   option_selector=actor.selector if actor.num_options > 1 else None,
                                   total_frames=run["frames"], seed=run["seed"], run_dir=where,
                                   eval_episodes=TABLES[run["table"]]["eval_episodes"], progress=False,
-                                  fixed_horizon=run["fixed_horizon"])
+                                  fixed_horizon=run["fixed_horizon"], standardize=run["standardize"])
     return {target: {"return_mean": res["mean"], "return_std": res["std"], "episodes": res["episodes"]}}
 
 

@@ -193,3 +193,24 @@ def test_learned_reward_level_measures_each_bundled_reward_on_each_body(tmp_path
         assert set(per) == {"random actions", "Ant expert"}
         assert all(s["steps"] == 8 and 0.0 <= s["positive"] <= 1.0 and s["std"] >= 0 for s in per.values())
     assert json.loads((tmp_path / "l.json").read_text())["rewards"] == out["rewards"]
+
+
+def test_standardized_learned_reward_has_mean_zero_and_unit_std_on_random_steps():
+    from torchrl_oirl.modules import OptionAIRLDiscriminator
+    from torchrl_oirl.runs.oirl import STANDARDIZE_STEPS, learned_reward_env, learned_reward_level
+
+    torch.manual_seed(0)
+    disc = OptionAIRLDiscriminator(105, num_options=1).eval()
+    mean, std = learned_reward_level("Ant", disc, fixed_horizon=True)
+    assert learned_reward_level("Ant", disc, fixed_horizon=True) == (mean, std)  # seeded: a resume trains on the same
+    env = learned_reward_env("Ant", disc, num_envs=4, fixed_horizon=True, standardize=True)
+    env.set_seed(0)
+    with torch.random.fork_rng(devices=[]), torch.no_grad():  # the very steps learned_reward_level measured
+        torch.manual_seed(0)
+        td = env.rollout(STANDARDIZE_STEPS // 4, break_when_any_done=False)
+    r = td["next", "reward"].double()
+    assert abs(float(r.mean())) < 1e-5 and abs(float(r.std()) - 1.0) < 1e-5
+    raw = learned_reward_env("Ant", disc, num_envs=2, fixed_horizon=True, standardize=(mean, std))
+    step = raw.rollout(2)
+    g = disc.reward([step["observation"]]).mean(-1, keepdim=True).detach()
+    assert torch.allclose(step["next", "reward"], (g - mean) / std, atol=1e-5)

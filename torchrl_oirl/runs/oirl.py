@@ -5,7 +5,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import torch
-from torchrl.envs import EnvBase
+from torchrl.envs import EnvBase, RewardScaling
 
 from torchrl_oirl.data import cached_demonstrations
 from torchrl_oirl.envs import make_env
@@ -31,7 +31,7 @@ from torchrl_oirl.trainers.oirl_hook import DiscriminatorHook
 from torchrl_oirl.trainers.option_diversity import OptionDiversityHook
 
 __all__ = ["expert_demonstrations", "make_discriminator", "make_option_posterior", "build_oirl", "train_oirl", "evaluate_on", "learned_reward_env",
-           "train_on_learned_reward", "default_cache_dir"]
+           "learned_reward_level", "train_on_learned_reward", "default_cache_dir", "STANDARDIZE_STEPS"]
 
 
 OPTION_TRACES_KEPT = 8
@@ -229,8 +229,12 @@ def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: b
     return out
 
 
+STANDARDIZE_STEPS = 1000
+"""Random-action steps on the target over which :func:`learned_reward_env` measures the learned reward's level."""
+
+
 def learned_reward_env(target_env: str, discriminator, option_selector=None, *, num_envs: int | None = None,
-                       fixed_horizon: bool = False) -> EnvBase:
+                       fixed_horizon: bool = False, standardize: bool | tuple[float, float] = False) -> EnvBase:
     """``target_env`` (one option, the trainer's transforms) rewarded by the learned Σ_ω π_Ω(ω|s) g_ω(s)
     (:class:`~torchrl_oirl.envs.learned_reward.LearnedRewardTransform`; the plain mean over the heads without
     ``option_selector``), the env's own reward kept as ``"env_reward"``.
@@ -240,6 +244,13 @@ def learned_reward_env(target_env: str, discriminator, option_selector=None, *, 
     constant, which changes nothing at a fixed horizon but everything when falling ends the episode: a reward
     that is negative everywhere (the gait table's are: ``benchmarks/learned_reward_level.py``) then pays the
     policy to fall at once.
+
+    ``standardize``: the reward is shifted and scaled (TorchRL's ``RewardScaling``) to mean 0 and std 1 over
+    :data:`STANDARDIZE_STEPS` random-action steps on the target (:func:`learned_reward_level`, seeded: the same
+    figures on every call, so a resumed run trains on the same reward), or by a given ``(mean, std)``. The trainer's PPO settings (entropy bonus, unnormalised advantages)
+    assume rewards of order one per step, the env's own; a learned reward of −8…−16 ± 2–4 per step gives returns of
+    −10⁴ per episode, a critic that explains nothing, and advantages that swamp the entropy bonus, so the policy's
+    scale collapses. At a fixed horizon an affine map with a positive scale leaves the best policy unchanged.
 
     Example:
         >>> from torchrl_oirl.modules import OptionAIRLDiscriminator
@@ -253,20 +264,41 @@ def learned_reward_env(target_env: str, discriminator, option_selector=None, *, 
                                     mode="option_weighted" if option_selector is not None else "mean")
     env = make_option_env(base, 1)
     env.insert_transform(0, reward)  # learned reward first, so RewardSum sums it (no nested envs)
+    if standardize is not False:
+        loc, scale = (learned_reward_level(target_env, discriminator, option_selector, fixed_horizon=fixed_horizon)
+                      if standardize is True else standardize)
+        env.insert_transform(1, RewardScaling(loc, scale, standard_normal=True))  # before RewardSum, after g
     return env
+
+
+def learned_reward_level(target_env: str, discriminator, option_selector=None, *, fixed_horizon: bool = False,
+                         steps: int = STANDARDIZE_STEPS, seed: int = 0) -> tuple[float, float]:
+    """``(mean, std)`` of the learned reward per step over ``steps`` random-action steps on ``target_env`` (4 envs,
+    finished episodes restarting; seeded, in a forked RNG that leaves the caller's as it was)."""
+    env = learned_reward_env(target_env, discriminator, option_selector, num_envs=4, fixed_horizon=fixed_horizon)
+    env.set_seed(seed)
+    with torch.random.fork_rng(devices=[]), torch.no_grad():
+        torch.manual_seed(seed)
+        g = env.rollout(-(-steps // 4), break_when_any_done=False)["next", "reward"].double()
+    env.close()
+    return float(g.mean()), float(g.std())
 
 
 def train_on_learned_reward(*, target_env: str, discriminator, option_selector, total_frames: int, seed: int,
                             run_dir: str | Path, eval_episodes: int, progress: bool = True,
-                            logger: str = "csv", fixed_horizon: bool = False) -> dict[str, float]:
+                            logger: str = "csv", fixed_horizon: bool = False,
+                            standardize: bool = False) -> dict[str, float]:
     """Reward transfer: a fresh PPO policy on ``target_env`` trained on Σ_ω π_Ω(ω|s) g_ω(s)
-    (:func:`learned_reward_env`, with ``fixed_horizon`` in the training envs only), evaluated on the target's
-    ground-truth reward with its own rule."""
+    (:func:`learned_reward_env`, with ``fixed_horizon`` and ``standardize`` in the training envs only), evaluated
+    on the target's ground-truth reward with its own rule."""
     discriminator = discriminator.eval()
+    level = (learned_reward_level(target_env, discriminator, option_selector, fixed_horizon=fixed_horizon)
+             if standardize else False)  # measured once (it is seeded: a resumed run gets the same figures)
     seed_everything(seed)  # before the policy's networks
 
     def env_fn():
-        return learned_reward_env(target_env, discriminator, option_selector, fixed_horizon=fixed_horizon)
+        return learned_reward_env(target_env, discriminator, option_selector, fixed_horizon=fixed_horizon,
+                                  standardize=level)
 
     actor, critic, _ = build_policy(env_fn(), 1, target_env)
     trainer = OnPolicyTrainer(

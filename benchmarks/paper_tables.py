@@ -97,6 +97,14 @@ TABLES = {
              "reward_transfer": {"seeds": (0, 1), "frames": 1_000_000, "fixed_horizon": True, "standardize": True},
              # gaitResults: AIRL / oIRL-2 / oIRL-4 / ground truth, return on the target body
              "paper": {"BigAnt": (-11.6, 4.7, -1.7, 142.9), "AmputatedAnt": (134.3, 122.6, 167.1, 335.4)}},
+    # (the plan runs the tables in this order — issue 14's before issue 17's hierarchical table, whose expert run
+    # gating_first starts at once on a worker of its own)
+    # the locomotion figure (imitation return per iteration, no transfer): HalfCheetah and Walker2d here, Ant's
+    # curves are the gait table's source runs
+    "locomotion": {"tasks": {"HalfCheetah": [], "Walker2d": []}, "seeds": (0, 1, 2), "gt_seeds": (),
+                   "frames": 1_024_000, "gt_frames": 0, "eval_episodes": 10, "metric": "return", "paper": {},
+                   "compile": True,
+                   "figure": {"HalfCheetah": "locomotion", "Walker2d": "locomotion", "Ant": "gait"}},
     # the demonstrations come from the bundled waypoint experts (AntMaze.pt / AntPush.pt, issue 17);
     # ground truth = the same construction with the locomotion skill trained on the target body (SAC on
     # <body>AntGoal, the Ant expert's route: PPO reached goal-success 0.16-0.28 in 1-3M steps, results/goal_ant/):
@@ -115,12 +123,6 @@ TABLES = {
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
                      "paper": {"BigAntMaze": (0.28, 0.62, 0.55, 0.96), "AmputatedAntMaze": (0.14, 0.29, 0.31, 0.98),
                                "BigAntPush": (0.02, 0.46, 0.55, 0.90), "AmputatedAntPush": (0.17, 0.34, 0.41, 0.86)}},
-    # the locomotion figure (imitation return per iteration, no transfer): HalfCheetah and Walker2d here, Ant's
-    # curves are the gait table's source runs
-    "locomotion": {"tasks": {"HalfCheetah": [], "Walker2d": []}, "seeds": (0, 1, 2), "gt_seeds": (),
-                   "frames": 1_024_000, "gt_frames": 0, "eval_episodes": 10, "metric": "return", "paper": {},
-                   "compile": True,
-                   "figure": {"HalfCheetah": "locomotion", "Walker2d": "locomotion", "Ant": "gait"}},
 }
 ROW_NAMES = ("AIRL", "oIRL-2", "oIRL-4", "ground truth")
 BUNDLED_TABLES = ("gait",)  # their final policies ship with the package: recipes/oirl_ant.py evaluates them

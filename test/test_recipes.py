@@ -11,6 +11,7 @@ same, but an evaluation episode of an untrained policy takes a fraction of the 1
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -232,3 +233,22 @@ def test_wandb_offline_writes_a_run_directory(tmp_path, monkeypatch):
             wandb.run.finish()
     except Exception:
         pass
+
+
+def test_oirl_ant_reward_transfer_at_a_fixed_horizon(ant_expert, tmp_path, capsys, monkeypatch):
+    """The recipe's reward transfer: a fresh PPO policy on each target, on the learned reward standardised and at a
+    fixed horizon (``--fixed-horizon true``), evaluated on the target's own reward."""
+    import torchrl_oirl.runs.transfer as transfer
+
+    calls = []
+    real = transfer.train_on_learned_reward
+    monkeypatch.setattr(transfer, "train_on_learned_reward", lambda **kw: calls.append(kw) or real(**kw))
+    d, _ = ant_expert
+    root = tmp_path / "ant_rt"
+    res = _recipe("oirl_ant").main(["--preset", "smoke", "--expert", str(d / "Ant.pt"), "--run-dir", str(root),
+                                    "--options", "1", "--targets", "AmputatedAnt", "--fixed-horizon", "true",
+                                    "--reward-transfer-frames", "2048", *FAST])
+    assert [(c["target_env"], c["fixed_horizon"], c["standardize"]) for c in calls] == [("AmputatedAnt", True, True)]
+    cell = res["reward_transfer"]["AIRL (K=1, depth 0)"]["AmputatedAnt"]
+    assert cell["episodes"] == 1 and math.isfinite(cell["mean"])
+    assert "Reward transfer" in capsys.readouterr().out

@@ -65,8 +65,9 @@ class OIRLTrainingConfig:
     fixed_horizon: bool = field(default=False, metadata={
         "help": "the learner's own envs (collection, lookahead, and reward transfer's training on the targets) run "
                 "every episode to its time limit instead of ending it when the body falls (imitation's seals "
-                "setting: no survival bias, results/survival_bias/); evaluation keeps each env's own termination. "
-                "MuJoCo bodies only"})
+                "setting: no survival bias, results/survival_bias/); evaluation keeps each env's own termination; "
+                "reward transfer then also trains on the learned reward standardised over random-action steps on the "
+                "target (at a fixed horizon that leaves its best policy unchanged). MuJoCo bodies only"})
     paper_policies: bool = field(default=True, metadata={
         "help": "also evaluate the paper-budget policies bundled for the source env (torchrl_oirl/paper_policies) "
                 "and print their table beside this run's rows"})

@@ -153,7 +153,9 @@ def add_ground_truth_row(cfg, task: TransferTask, root: str | Path) -> None:
 def add_reward_transfer(cfg, task: TransferTask, learned: dict[str, tuple[Any, Any]], root: str | Path) -> None:
     """If ``cfg.reward_transfer_frames > 0``: for each method of ``learned`` (``name → (actor,
     discriminator)``) and target, a fresh PPO policy trained on the learned reward (under
-    ``root/reward_transfer/K<k>-<target>``), evaluated on the target's ground-truth reward."""
+    ``root/reward_transfer/K<k>-<target>``), evaluated on the target's ground-truth reward. With
+    ``cfg.fixed_horizon`` its training envs run to the time limit and the learned reward is standardised
+    (:func:`~torchrl_oirl.runs.oirl.learned_reward_env`)."""
     frames = getattr(cfg, "reward_transfer_frames", 0)
     if frames <= 0:
         return
@@ -165,7 +167,8 @@ def add_reward_transfer(cfg, task: TransferTask, learned: dict[str, tuple[Any, A
                 option_selector=actor.selector if actor.num_options > 1 else None, total_frames=frames,
                 seed=cfg.seed, run_dir=Path(root) / "reward_transfer" / f"K{actor.num_options}-{target}",
                 eval_episodes=cfg.eval_episodes, progress=cfg.progress, logger=cfg.logger,
-                fixed_horizon=getattr(cfg, "fixed_horizon", False))
+                # standardised where that leaves the best policy unchanged: at a fixed horizon
+                fixed_horizon=getattr(cfg, "fixed_horizon", False), standardize=getattr(cfg, "fixed_horizon", False))
 
 
 def add_paper_policy_rows(cfg, task: TransferTask) -> None:

@@ -503,6 +503,8 @@ def _reward_transfer_lines(rt_rows: list[dict], rows: list[dict], spec: dict, ta
     rt = spec["reward_transfer"]
     horizon = (", at a fixed horizon (its training episodes run to the time limit when the body falls)"
                if rt.get("fixed_horizon") else "")
+    if rt.get("standardize"):
+        horizon += " and standardised (mean 0, std 1 over random-action steps on the target)"
     lines = [f"Beyond the paper, reward transfer: PPO ({rt['frames']} steps, seeds {', '.join(map(str, rt['seeds']))}) "
              f"on each target trained on a source run's learned reward{horizon}; return on the target's own reward "
              f"({spec['eval_episodes']} episodes):", "", "| method | " + " | ".join(targets) + " |",

@@ -91,9 +91,9 @@ TABLES = {
              # of a finished source run (its bundled rewards/<run>.pt), evaluated on the target's own reward (and
              # rule). It trains at a fixed horizon: the state-only reward is recovered up to a constant, and the
              # bundled ones are below zero on every state measured (benchmarks/learned_reward_level.py), so on a
-             # body whose episode ends when it falls they would pay PPO to fall at once
-             # And standardised (mean 0, std 1 over random-action steps on the target): the PPO settings assume
-             # rewards of order one; at -12 +- 3 per step the first runs' policy scale collapsed to NaN by 230k steps
+             # body whose episode ends when it falls they would pay PPO to fall at once. And on the reward
+             # standardised (mean 0, std 1 over random-action steps on the target): the PPO settings assume rewards
+             # of order one; at -12 +- 3 per step the first two runs' policy scale collapsed (one update went NaN)
              "reward_transfer": {"seeds": (0, 1), "frames": 1_000_000, "fixed_horizon": True, "standardize": True},
              # gaitResults: AIRL / oIRL-2 / oIRL-4 / ground truth, return on the target body
              "paper": {"BigAnt": (-11.6, 4.7, -1.7, 142.9), "AmputatedAnt": (134.3, 122.6, 167.1, 335.4)}},
@@ -419,8 +419,8 @@ def samples_policy(run: dict) -> bool:
 def reward_transfer(run: dict, where: Path, policies: Path) -> dict:
     """PPO (one option) on the run's target, rewarded by the source run's bundled learned reward (the K > 1 heads
     weighed by its option selector, :func:`~torchrl_oirl.runs.oirl.train_on_learned_reward`; resumes from
-    ``where``; the training envs at a fixed horizon if ``run["fixed_horizon"]``), evaluated on the target's own
-    reward and rule over the table's episodes."""
+    ``where``; the training envs at a fixed horizon if ``run["fixed_horizon"]``, the reward standardised if
+    ``run["standardize"]``), evaluated on the target's own reward and rule over the table's episodes."""
     actor, disc = load_paper_reward(policies / run["source"] / f"{run_key(source_run(run))}.pt")
     target = run["targets"][0]
     res = train_on_learned_reward(target_env=target, discriminator=disc,

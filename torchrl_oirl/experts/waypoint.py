@@ -9,7 +9,7 @@ The expert is a composition, as a roboticist would build it::
 * the **locomotion policy** is an :class:`~torchrl_oirl.modules.OptionActor` with one option trained on
   :class:`~torchrl_oirl.envs.ant_goal.AntGoalEnv`'s dense "move toward this point" reward, one per body
   (``AntGoal``, ``BigAntGoal``, ``AmputatedAntGoal``): SAC with goals replaced when reached
-  (``recipes/train_expert_sac.py --goals-per-episode 1000``, what the paper-table plan runs) or PPO
+  (``recipes/train_expert_sac.py --goals-per-episode 1000 --healthy-reward 1.0``, what the paper-table plan runs) or PPO
   (``recipes/train_goal_ant.py``, which stalled at goal success 0.16–0.28 here); ``train_goal_ant.py
   --goal-policy`` composes either with the planner;
 * the **planner** knows the layout of :mod:`torchrl_oirl.envs.ant_maze` and is a pure function of the
@@ -584,6 +584,7 @@ def evaluate_success(env: EnvBase, policy, num_episodes: int, *, deterministic: 
     success = judge(res["finals"]).reshape(-1).bool()
     early = res["lengths"] < base.max_episode_steps
     flipped = _upside_down(base, res["finals"]).reshape(-1)
+    # the env's own range (the random-body generator's per-row ranges are not told apart here)
     too_high = _torso_z(base, res["finals"]).reshape(-1) > base.healthy_z_range[1]
     masks = (success, ~success & early & ~too_high, ~success & early & too_high, ~success & ~early & flipped,
              ~success & ~early & ~flipped)

@@ -166,7 +166,7 @@ def test_learned_reward_env_pays_g_of_the_state_at_the_chosen_horizon():
     td = fixed.rollout(3)
     with torch.no_grad():  # no selector: the plain mean of the heads' g_ω(s_t), s_t the state acted in
         expected = disc.reward([td["observation"]]).mean(-1, keepdim=True)
-    assert torch.allclose(td["next", "reward"], expected)
+    assert torch.allclose(td["next", "reward"], expected, atol=1e-6)  # float32, batched differently
     assert not torch.equal(td["next", "reward"], td["next", "env_reward"])  # the env's own reward is kept beside it
     with pytest.raises(ValueError, match="drop --fixed-horizon"):
         learned_reward_env(ENV, OptionAIRLDiscriminator(4, num_options=1), fixed_horizon=True)

@@ -23,6 +23,20 @@ from torchrl_oirl.modules import make_option_actor_critic
 from torchrl_oirl.runs import build_policy, make_training_env
 
 
+class ScaledActions(WaypointExpert):
+    """The composed expert with its actions multiplied by ``scale`` (1: the expert itself)."""
+
+    def __init__(self, planner, locomotion, *, scale: float = 1.0) -> None:
+        super().__init__(planner, locomotion)
+        self.scale = scale
+
+    def forward(self, tensordict):
+        tensordict = super().forward(tensordict)
+        if self.scale != 1.0:
+            tensordict.set("action", tensordict.get("action") * self.scale)
+        return tensordict
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("checkpoint", type=Path, help="a checkpoint of recipes/train_goal_ant.py (PPO) or of "
@@ -35,11 +49,16 @@ def main(argv=None) -> dict:
         "expert chains 3-6 of them)"))
     p.add_argument("--lookahead", type=float, default=None, help=(
         "the composed tasks' pure-pursuit distance in metres (default: WaypointPlanner's, 2 on Ant-Maze, 3 on Ant-Push)"))
+    p.add_argument("--action-scale", type=float, default=1.0, help=(
+        "multiply the composed expert's actions by this factor in (0, 1] on the tasks (a diagnostic: a gentler gait "
+        "of the same skill)"))
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--task-episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=123)
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
+    if not 0.0 < args.action_scale <= 1.0:
+        p.error(f"--action-scale must be in (0, 1] (the actions stay in the env's [-1, 1] box), got {args.action_scale}")
     set_threads(1)
     state = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
     goal_env = f"{body_prefix(args.body)}AntGoal"
@@ -63,9 +82,11 @@ def main(argv=None) -> dict:
         name = f"{body_prefix(args.body)}{task}"
         maze = make_training_env(name, 1, num_envs=10, seed=args.seed)
         planner = WaypointPlanner.for_env(maze, lookahead=args.lookahead)
-        r = evaluate_success(maze, WaypointExpert(planner, actor), args.task_episodes, deterministic=True)
+        expert = ScaledActions(planner, actor, scale=args.action_scale)
+        r = evaluate_success(maze, expert, args.task_episodes, deterministic=True)
         out["tasks"][name] = {"success_rate": r["success_rate"], "length_mean": float(r["lengths"].float().mean()),
-                              "episodes": args.task_episodes, "endings": r["endings"], "lookahead": planner.lookahead}
+                              "episodes": args.task_episodes, "endings": r["endings"], "lookahead": planner.lookahead,
+                              "action_scale": args.action_scale}
     print(json.dumps(out, indent=1))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

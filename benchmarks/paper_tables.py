@@ -118,6 +118,11 @@ TABLES = {
                      # by ending episodes with the torso above the Ant's healthy range (results/goal_ant/), which this
                      # makes cost ~100 in value; the Ant's skill switched to it at 380k steps (its record's configs)
                      "skill_healthy_reward": 1.0,
+                     # and its control cost (gymnasium's Ant-v5 0.5, not the paper's 0.005): the composed experts
+                     # still ended most episodes with the torso too high, and scaling the skill's actions by 0.4-0.6
+                     # removed most of those endings (results/goal_ant/action_scale_*.json) — a gentler gait, which this
+                     # cost asks the skill to learn; the Ant's skill switched to it at 620k steps (its record's configs)
+                     "skill_ctrl_cost_weight": 0.5,
                      "frames": 1_024_000, "gt_frames": 1_000_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
@@ -301,7 +306,7 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     """The waypoint expert's construction on ``run["body"]`` — the hierarchical table's demonstrators (the normal
     Ant, :func:`expert_run`) and its ground truth (each target body): SAC (``recipes/train_expert_sac.py``) trains
     the goal-reaching locomotion skill on ``<body>AntGoal`` with goals replaced when reached and the table's
-    ``skill_healthy_reward`` (resuming from
+    ``skill_healthy_reward`` and ``skill_ctrl_cost_weight`` (resuming from
     ``where``), then ``recipes/train_goal_ant.py --goal-policy`` steers it with the waypoint planner on each of
     ``run["targets"]`` and measures the composed expert's success over ``episodes`` episodes (the experts are
     written to ``where/composed/<env>.pt``). Returns ``{env: cell}``; the skill's own AntGoal figures are in
@@ -311,6 +316,7 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     skill = where / f"{goal_env}-sac.pt"
     subprocess.run([sys.executable, str(ROOT / "recipes" / "train_expert_sac.py"), "--env", goal_env,
                     "--goals-per-episode", "1000", "--healthy-reward", str(TABLES[run["table"]]["skill_healthy_reward"]),
+                    "--ctrl-cost-weight", str(TABLES[run["table"]]["skill_ctrl_cost_weight"]),
                     "--total-frames", str(run["frames"]), "--seed", str(run["seed"]),
                     "--checkpoint-every", "10000", "--final-episodes", str(episodes), "--run-dir", str(where),
                     "--export", str(skill)], check=True, cwd=ROOT)

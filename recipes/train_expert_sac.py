@@ -89,6 +89,11 @@ class SACExpertConfig:
                 "env's own (the paper's 0.05). Gymnasium's 1.0 makes ending the episode (torso out of its healthy "
                 "height range) cost ~100 in value: the AntGoal skill of the waypoint experts trains with it. Needs "
                 "--goals-per-episode > 1 on AntGoal (one goal: reaching it would end the episode and forgo the bonus)"})
+    ctrl_cost_weight: float | None = field(default=None, metadata={
+        "help": "the weight of the control cost (weight·‖a‖²) of the envs that have one (Ant, AntGoal, HalfCheetah, ... "
+                "and their variants); default the env's own (the paper's 0.005). Gymnasium's Ant-v5 0.5 makes a "
+                "saturated action cost 4 per step: the AntGoal skill of the waypoint experts trains with it, as its "
+                "full-force gait ended episodes with the torso thrown above the healthy range"})
     max_episode_steps: int = field(default=0, metadata={"help": "episode horizon; 0 = the env's own (Ant: 1000). "
                                                                 "Shorter only for quick checks"})
     eval_every: int = field(default=20_000, metadata={"help": "frames between deterministic evaluations (0 = none)"})
@@ -139,6 +144,9 @@ class SACExpertConfig:
                 raise ValueError(f"healthy_reward {self.healthy_reward} with one goal per episode pays the skill to "
                                  f"avoid its goal (reaching it ends the episode and the bonus); pass "
                                  f"--goals-per-episode 1000 (goals replaced when reached) or leave healthy_reward unset.")
+        if self.ctrl_cost_weight is not None and not (math.isfinite(self.ctrl_cost_weight) and self.ctrl_cost_weight >= 0):
+            raise ValueError(f"ctrl_cost_weight must be a finite number >= 0, got {self.ctrl_cost_weight}; e.g. "
+                             f"--ctrl-cost-weight 0.5 (gymnasium's Ant-v5), or leave it unset for the env's own.")
         if family_defaults(self.env).distribution == "categorical":  # an unknown env raises its own clear error
             raise ValueError(f"env {self.env!r} has a discrete action space. SAC needs a continuous action space; "
                              f"use recipes/train_expert.py (PPO).")
@@ -253,6 +261,8 @@ def main(argv=None) -> dict:
         env_params["goals_per_episode"] = cfg.goals_per_episode
     if cfg.healthy_reward is not None:  # an env without a healthy bonus refuses it, naming what it accepts
         env_params["healthy_reward"] = cfg.healthy_reward
+    if cfg.ctrl_cost_weight is not None:
+        env_params["ctrl_cost_weight"] = cfg.ctrl_cost_weight
     env = make_training_env(cfg.env, 1, num_envs=cfg.num_envs, seed=cfg.seed, **env_params)
     eval_env = make_training_env(cfg.env, 1, num_envs=min(cfg.eval_episodes, 10), **env_params)
     seed_everything(cfg.seed)  # before the networks: their initial weights come from torch's generator

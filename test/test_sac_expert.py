@@ -164,6 +164,8 @@ def test_rerun_resumes_from_the_checkpoint(toy_run):
     ({"env": "AntGoal", "goals_per_episode": -1}, r"goals_per_episode must be >= 0, got -1"),
     ({"env": "AntGoal", "healthy_reward": 1.0}, r"pays the skill to avoid its goal.*--goals-per-episode 1000"),
     ({"healthy_reward": float("nan")}, r"healthy_reward must be a finite number"),
+    ({"ctrl_cost_weight": -0.5}, r"ctrl_cost_weight must be a finite number >= 0, got -0.5; e.g. --ctrl-cost-weight 0.5"),
+    ({"ctrl_cost_weight": float("inf")}, r"ctrl_cost_weight must be a finite number >= 0"),
 ])
 def test_bad_settings_name_the_field_and_the_fix(kw, message):
     cfg = sac.SACExpertConfig(**kw)
@@ -183,6 +185,28 @@ def test_healthy_reward_reaches_the_env(tmp_path):
     ok.validate()  # goals replaced when reached: the bonus no longer competes with reaching them
     with pytest.raises(TypeError, match=r"Unknown parameter\(s\) \['healthy_reward'\] for environment 'HalfCheetah'"):
         sac.main(["--preset", "smoke", "--env", "HalfCheetah", "--healthy-reward", "1", "--run-dir", str(tmp_path)])
+
+
+def test_ctrl_cost_weight_reaches_the_env(tmp_path, monkeypatch):
+    """--ctrl-cost-weight sets the env's control cost (the training and the evaluation envs); unset, the env keeps
+    its own (the paper's 0.005)."""
+    built = []
+    real = sac.make_training_env
+
+    def spy(*args, **kwargs):
+        env = real(*args, **kwargs)
+        built.append(env.base_env.ctrl_cost_weight)
+        return env
+
+    monkeypatch.setattr(sac, "make_training_env", spy)
+    sac.main(["--preset", "smoke", "--env", "AntGoal", "--goals-per-episode", "1000", "--ctrl-cost-weight", "0.5",
+              "--total-frames", "200", "--learning-starts", "100", "--eval-every", "0", "--final-episodes", "1",
+              "--max-episode-steps", "20", "--run-dir", str(tmp_path / "a")])
+    assert built and set(built) == {0.5}
+    built.clear()
+    sac.main(["--preset", "smoke", "--env", "AntGoal", "--total-frames", "200", "--learning-starts", "100",
+              "--eval-every", "0", "--final-episodes", "1", "--max-episode-steps", "20", "--run-dir", str(tmp_path / "b")])
+    assert built and set(built) == {0.005}
 
 
 def test_presets_parse():

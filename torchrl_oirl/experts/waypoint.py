@@ -552,17 +552,22 @@ def success_fn(env: EnvBase) -> Callable[[torch.Tensor], torch.Tensor]:
 ENDINGS = ("success", "fell", "too_high", "timed_out_upside_down", "timed_out")
 
 
-def _upside_down(base: MujocoBatchEnv, sim_state: torch.Tensor) -> torch.Tensor:
-    """bool ``[...]``: the torso (the root free joint, ``qpos[0:7]``) has its z-axis pointing down: the world-z
-    component of a unit quaternion ``(w, x, y, z)``'s rotated z-axis is ``1 − 2(x² + y²)``."""
+def _root_qpos(base: MujocoBatchEnv, sim_state: torch.Tensor) -> torch.Tensor:
+    """``[..., 7]`` the torso's free joint (``qpos[0:7]``: x, y, z, quaternion w, x, y, z) in ``sim_state``."""
     at = _state_offset(base.model, mujoco.mjtState.mjSTATE_QPOS)
-    quat = sim_state[..., at + 3:at + 7].double()
+    return sim_state[..., at:at + 7].double()
+
+
+def _upside_down(base: MujocoBatchEnv, sim_state: torch.Tensor) -> torch.Tensor:
+    """bool ``[...]``: the torso has its z-axis pointing down: the world-z component of a unit quaternion
+    ``(w, x, y, z)``'s rotated z-axis is ``1 − 2(x² + y²)``."""
+    quat = _root_qpos(base, sim_state)[..., 3:7]
     return (1 - 2 * (quat[..., 1] ** 2 + quat[..., 2] ** 2)) < 0
 
 
 def _torso_z(base: MujocoBatchEnv, sim_state: torch.Tensor) -> torch.Tensor:
     """``[...]`` the torso's height (``qpos[2]``) in ``sim_state``."""
-    return sim_state[..., _state_offset(base.model, mujoco.mjtState.mjSTATE_QPOS) + 2].double()
+    return _root_qpos(base, sim_state)[..., 2]
 
 
 @torch.no_grad()

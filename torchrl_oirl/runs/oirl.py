@@ -300,7 +300,9 @@ def train_on_learned_reward(*, target_env: str, discriminator, option_selector, 
         return learned_reward_env(target_env, discriminator, option_selector, fixed_horizon=fixed_horizon,
                                   standardize=level)
 
-    actor, critic, _ = build_policy(env_fn(), 1, target_env)
+    spec_env = env_fn()  # for the policy's specs only: the trainer builds its own envs
+    actor, critic, _ = build_policy(spec_env, 1, target_env)
+    spec_env.close()
     trainer = OnPolicyTrainer(
         env_fn=env_fn, eval_env_fn=lambda: make_training_env(target_env, 1, num_envs=min(eval_episodes, 10)),
         actor=actor, critic=critic, loss=PPOCLoss(actor, critic),

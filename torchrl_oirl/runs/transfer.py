@@ -117,7 +117,9 @@ def ground_truth_policy(env_name: str, *, total_frames: int, seed: int, run_dir:
     seed_everything(seed)  # before the networks: their initial weights come from torch's generator
     n_envs = family_defaults(env_name).num_envs
     env_fn = lambda: make_training_env(env_name, 1, num_envs=n_envs)  # noqa: E731
-    actor, critic, _ = build_policy(env_fn(), 1, env_name)
+    spec_env = env_fn()  # for the policy's specs only: the trainer builds its own envs
+    actor, critic, _ = build_policy(spec_env, 1, env_name)
+    spec_env.close()
     trainer = OnPolicyTrainer(
         env_fn=env_fn, eval_env_fn=lambda: make_training_env(env_name, 1, num_envs=min(eval_episodes, 10)),
         actor=actor, critic=critic, loss=PPOCLoss(actor, critic),

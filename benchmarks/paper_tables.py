@@ -42,6 +42,9 @@ A run that a working stint cannot finish resumes on a fresh machine from the run
 (``results/run_cache/paper_tables/<run>/checkpoints/latest.pt``, committed; ~1–3 MB per run): at the end of
 a stint ``--stash`` copies the last checkpoint of every unfinished run there (and drops those of runs
 that have finished); the next invocation copies them back before it starts the runs.
+Runs that wait when the command starts (a table's learners for its bundled expert, reward transfer for its
+source run's learned reward) start in the same invocation once that has finished: the driver re-plans whenever
+a run finishes (:func:`prepare_pending`); ``--max-runs`` does only the runs pending at the start.
 
     .venv/bin/python benchmarks/paper_tables.py --workers 2 --max-runs 6   # the next 6 pending runs
     .venv/bin/python benchmarks/paper_tables.py --stash                    # end of a stint: then commit
@@ -716,6 +719,42 @@ def report(args) -> None:
     print(text)
 
 
+def prepare_pending(args, started: set[str] = frozenset(), *, quiet: bool = False) -> list[dict]:
+    """The plan's runs to start now (pending, of ``args.tables``, not held back, not in ``started``; the gating
+    expert run first), with what they need in place: the demonstrations of their sources cached and their
+    checkpoints restored from the run cache (or an earlier budget's). The driver calls it when it starts and again
+    whenever a run finishes, so runs that waited for it (the learners of a table whose expert was just bundled,
+    reward transfer from a source run just finished) start in the same invocation. ``quiet``: print only the runs
+    it adds (the re-plans while others run)."""
+    pending = [r for r in pending_runs(plan(), args.records, run_key)
+               if r["table"] in args.tables and run_key(r) not in started]
+    pending, waiting = held_back(pending, args.expert_floor, args.policies)
+    for reason in () if quiet else waiting:
+        print(reason, flush=True)
+    pending = gating_first(pending)
+    pending = pending[: args.max_runs] if args.max_runs else pending
+    if not quiet or pending:
+        print(f"{len(pending)} pending run(s) to do now; {args.workers} at a time", flush=True)
+    sources = sorted({r["source"] for r in pending if r["method"] in METHODS and not is_reward_transfer(r)})
+    for source in list(sources):  # each needs its bundled expert (Ant-Maze / Ant-Push: a waypoint expert)
+        try:
+            resolve_experts([source], ())
+        except MissingExpertError as err:
+            if not quiet:
+                raise SystemExit(f"{err}\nOr leave that table out (--tables).") from None
+            print(f"{err}\nThe runs on {source} wait for it.", flush=True)  # runs are under way: go on with the others
+            pending = [r for r in pending if r["source"] != source or r["method"] not in METHODS or is_reward_transfer(r)]
+            sources.remove(source)
+    for source in sources:
+        expert_demonstrations(source, source, 50, 0)  # fill the demo cache before the workers share it
+    for line in continue_expert_runs(pending, args.run_dir, args.run_cache):
+        print(f"continuing {line}", flush=True)
+    restored = restore_checkpoints(pending, run_key, args.run_dir, args.run_cache)
+    if restored:
+        print(f"resuming {len(restored)} run(s) from {args.run_cache}: {', '.join(restored)}", flush=True)
+    return pending
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--records", type=Path, default=ROOT / "results" / "paper_tables" / "records")
@@ -762,28 +801,11 @@ def main(argv=None) -> None:
         print(f"stashed {len(stashed)} run(s) to resume into {args.run_cache}: {', '.join(stashed) or '-'}")
         return
     if not args.report:
-        pending = [r for r in pending_runs(plan(), args.records, run_key) if r["table"] in args.tables]
-        pending, waiting = held_back(pending, args.expert_floor, args.policies)
-        for reason in waiting:
-            print(reason, flush=True)
-        pending = gating_first(pending)
-        pending = pending[: args.max_runs] if args.max_runs else pending
-        print(f"{len(pending)} pending run(s) to do now; {args.workers} at a time", flush=True)
-        sources = sorted({r["source"] for r in pending if r["method"] in METHODS and not is_reward_transfer(r)})
-        try:  # every source needs its bundled expert (Ant-Maze / Ant-Push: a waypoint expert): say how to make one
-            resolve_experts(sources, ())
-        except MissingExpertError as err:
-            raise SystemExit(f"{err}\nOr leave that table out (--tables).") from None
-        for source in sources:
-            expert_demonstrations(source, source, 50, 0)  # fill the demo cache before the workers share it
-        for line in continue_expert_runs(pending, args.run_dir, args.run_cache):
-            print(f"continuing {line}", flush=True)
-        restored = restore_checkpoints(pending, run_key, args.run_dir, args.run_cache)
-        if restored:
-            print(f"resuming {len(restored)} run(s) from {args.run_cache}: {', '.join(restored)}", flush=True)
+        pending = prepare_pending(args)
+        more = None if args.max_runs else (lambda started: prepare_pending(args, started, quiet=True))
         run_workers(__file__, pending, run_key, workers=args.workers, log_dir=args.run_dir, cwd=ROOT,
                     extra_args=["--records", str(args.records), "--run-dir", str(args.run_dir),
-                                "--policies", str(args.policies)])
+                                "--policies", str(args.policies)], more=more)
     report(args)
 
 

@@ -94,16 +94,30 @@ def append_manifest(manifest: Path, line: dict) -> None:
 
 
 def run_workers(script: str, runs: Sequence[dict], key: Callable[[dict], str], *, workers: int, log_dir: Path,
-                extra_args: Sequence[str] = (), cwd: Path | None = None, poll_s: float = 5.0) -> list[tuple[str, int]]:
+                extra_args: Sequence[str] = (), cwd: Path | None = None, poll_s: float = 5.0,
+                more: Callable[[set[str]], Sequence[dict]] | None = None) -> list[tuple[str, int]]:
     """Run each of ``runs`` as ``python script --one <run> *extra_args`` in its own process, ``workers`` at a
-    time; returns ``(key, exit code)`` per run. A failing run does not stop the others."""
+    time; returns ``(key, exit code)`` per run. A failing run does not stop the others.
+
+    ``more(started)``: called when a worker is free, the queue is empty and a run has finished since the last
+    call, with the keys started so far; the runs it returns join the queue (runs that became possible while
+    others ran: those that waited for a run that has just finished). Runs whose key was started already are
+    skipped, so a failed run is not retried by the same call."""
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}.")
     log_dir.mkdir(parents=True, exist_ok=True)
-    queue, active, done = list(runs), [], []
-    while queue or active:
+    queue, active, done, started = list(runs), [], [], set()
+    finished_since = False  # re-plan only when a finished run may have made new runs possible
+    while True:
+        if more is not None and finished_since and not queue and len(active) < workers:
+            queue, finished_since = [r for r in more(set(started)) if key(r) not in started], False
+        if not (queue or active):
+            return done
         while queue and len(active) < workers:
             run = queue.pop(0)
+            if key(run) in started:
+                continue
+            started.add(key(run))
             cmd = [sys.executable, script, "--one", json.dumps(run), *extra_args]
             log = open(log_dir / f"{key(run)}.log", "a")
             active.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=cwd), run, log))
@@ -115,5 +129,5 @@ def run_workers(script: str, runs: Sequence[dict], key: Callable[[dict], str], *
                 active.remove(item)
                 log.close()
                 done.append((key(run), proc.returncode))
+                finished_since = True
                 print(f"finished {key(run)} (exit {proc.returncode})", flush=True)
-    return done

@@ -330,3 +330,41 @@ def test_the_expert_run_that_others_wait_for_goes_first():
     assert ordered[0] == paper_tables.expert_run("hierarchical")  # one worker on the longest serial chain
     rest = [r for r in pending if r["method"] != "expert"]
     assert ordered[1:] == rest and rest[0]["table"] == "gait"  # the other worker keeps the plan's order
+
+
+def test_workers_take_runs_that_became_possible_while_others_ran(tmp_path):
+    """run_workers asks ``more`` for new runs only once a run has finished, passes the keys started so far, and
+    starts no key twice (a failed run is not retried by the same call)."""
+    from run_plan import run_workers
+
+    script = tmp_path / "one.py"
+    script.write_text("import json, sys, pathlib\nrun = json.loads(sys.argv[2])\n"
+                      f"pathlib.Path({str(tmp_path)!r}, run['k']).write_text('done')\nsys.exit(run.get('rc', 0))\n")
+    calls = []
+
+    def more(started):
+        calls.append(sorted(started))
+        return [{"k": "a"}, {"k": "b", "rc": 1}] if len(calls) == 1 else [{"k": "b"}, {"k": "c"}]
+
+    done = run_workers(str(script), [{"k": "a"}], lambda r: r["k"], workers=1, log_dir=tmp_path / "logs",
+                       poll_s=0.05, more=more)
+    assert done == [("a", 0), ("b", 1), ("c", 0)]
+    assert calls == [["a"], ["a", "b"], ["a", "b", "c"]]
+    assert all((tmp_path / k).read_text() == "done" for k in "abc")
+
+
+def test_the_driver_replans_for_runs_released_while_it_runs(tmp_path, monkeypatch):
+    """The driver hands run_workers a re-plan that leaves out what was started (and none with --max-runs)."""
+    seen = {}
+    monkeypatch.setattr(paper_tables, "run_workers", lambda *a, **kw: seen.update(kw, pending=a[1]))
+    monkeypatch.setattr(paper_tables, "expert_demonstrations", lambda *a, **kw: None)
+    monkeypatch.setattr(paper_tables, "report", lambda args: None)
+    argv = ["--tables", "maze", "--records", str(tmp_path / "records"), "--run-dir", str(tmp_path / "runs"),
+            "--run-cache", str(tmp_path / "cache")]
+    paper_tables.main(argv)
+    keys = [paper_tables.run_key(r) for r in seen["pending"]]
+    assert len(keys) == 40 and seen["more"] is not None
+    assert [paper_tables.run_key(r) for r in seen["more"](set(keys[1:]))] == keys[:1]
+    assert seen["more"](set(keys)) == []
+    paper_tables.main([*argv, "--max-runs", "3"])
+    assert len(seen["pending"]) == 3 and seen["more"] is None

@@ -99,6 +99,7 @@ def test_oirl_ant(ant_expert, tmp_path, capsys):
     assert "oIRL (K=2, depth 1)" in out and "Expert (source policy)" in out and "AmputatedAnt" in out
     assert set(res["direct_transfer"]) == {"oIRL (K=2, depth 1)", "Expert (source policy)"}
     assert set(res["direct_transfer"]["oIRL (K=2, depth 1)"]) == {"Ant", "AmputatedAnt"}
+    assert "switches per episode" in res["option_usage_table"] and "sub-goals" not in res["option_usage_table"]
     _check_common_outputs(root)
     _check_training_run(root / "K2-depth1")
     assert {p.name for p in root.glob("*.png")} >= {"transfer.png", "learning_curves.png", "option_usage.png"}
@@ -143,6 +144,7 @@ def test_oirl_ant_hierarchical(tmp_path, capsys):
     assert (root / "option_paths.png").stat().st_size > 0  # the option along the torso's path, with the sub-goals
     # the usage table's share of switches at the sub-goals: an untrained Ant stays by the start, 6 m from them
     assert "at sub-goals (0.00 by chance)" in res["option_usage_table"]
+    assert "(Ant-Maze / Ant-Push: and the share of switches at the sub-goals)" in res["option_usage_table"]
     row = "oIRL (K=2, depth 1)"
     assert res["direct_transfer"][row].keys() == {"AmputatedAntMaze"}  # the paper's columns: targets
     assert res["tasks"][0]["direct_transfer"][row].keys() == {"AntMaze", "AmputatedAntMaze"}

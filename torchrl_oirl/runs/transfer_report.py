@@ -119,9 +119,11 @@ def write_transfer_report(root: str | Path, cfg, tasks: Sequence[TransferTask], 
         rt_text = format_table(merged, rt_cols, "Reward transfer: PPO on the target with the learned reward "
                                                 "(ground-truth return)")
     usage = option_usage_table(tasks, columns)
+    at_subgoals = any("at sub-goals" in cell for cells in usage.values() for cell in cells.values())
     usage_text = format_table(usage, columns, "Option usage in those episodes: % of steps per option, switches "
-                                              "per episode (Ant-Maze / Ant-Push: and the share of switches at "
-                                              "the sub-goals)") if usage else ""
+                                              "per episode" + (" (Ant-Maze / Ant-Push: and the share of switches "
+                                                               "at the sub-goals)" if at_subgoals else "")
+                              ) if usage else ""
     paper_text = paper_policy_table(tasks, columns, digits)
     paper_usage = paper_policy_usage_table(tasks, columns)
     paper_usage_text = format_table(paper_usage, columns, "Option usage of the paper-budget policies in those "

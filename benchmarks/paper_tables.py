@@ -124,7 +124,8 @@ TABLES = {
                      # and its control cost (gymnasium's Ant-v5 0.5, not the paper's 0.005): the composed experts
                      # still ended most episodes too high or upside down, and halving the skill's actions cut those
                      # endings from 18 to 6 of 20 on Ant-Maze, 20 to 5 on Ant-Push (results/goal_ant/action_scale_*.json)
-                     # — a gentler gait, which this cost asks the skill to learn; the Ant's skill switched to it at 620k steps (its record's configs)
+                     # — a gentler gait, which this cost asks the skill to learn; the Ant's skill switched to it at
+                     # 620k steps (its record's configs)
                      "skill_ctrl_cost_weight": 0.5,
                      "frames": 1_024_000, "gt_frames": 1_000_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,

@@ -121,12 +121,14 @@ TABLES = {
                      # by ending episodes with the torso above the Ant's healthy range (results/goal_ant/), which this
                      # makes cost ~100 in value; the Ant's skill switched to it at 380k steps (its record's configs)
                      "skill_healthy_reward": 1.0,
-                     # and its control cost (gymnasium's Ant-v5 0.5, not the paper's 0.005): the composed experts
-                     # still ended most episodes too high or upside down, and halving the skill's actions cut those
-                     # endings from 18 to 6 of 20 on Ant-Maze, 20 to 5 on Ant-Push (results/goal_ant/action_scale_*.json)
-                     # — a gentler gait, which this cost asks the skill to learn; the Ant's skill switched to it at
-                     # 620k steps (its record's configs)
-                     "skill_ctrl_cost_weight": 0.5,
+                     # and its control cost (0.1, not the paper's 0.005): the composed experts still ended most
+                     # episodes too high or upside down, and halving the skill's actions cut those endings from 18 to 6
+                     # of 20 on Ant-Maze, 20 to 5 on Ant-Push (results/goal_ant/action_scale_*.json) — a gentler gait,
+                     # which this cost asks the skill to learn. A saturated action costs 0.8 per step, below the
+                     # bonus: at gymnasium's 0.5 (4 per step) the skill, switched to it at 620k, learned within 60k
+                     # steps to end every episode too high (ending it paid); those steps were discarded and the skill
+                     # resumed from 620k with 0.1 (its record's configs; train_expert_sac.py refuses such weights)
+                     "skill_ctrl_cost_weight": 0.1,
                      "frames": 1_024_000, "gt_frames": 1_000_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target

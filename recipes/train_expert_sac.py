@@ -91,9 +91,10 @@ class SACExpertConfig:
                 "--goals-per-episode > 1 on AntGoal (one goal: reaching it would end the episode and forgo the bonus)"})
     ctrl_cost_weight: float | None = field(default=None, metadata={
         "help": "the weight of the control cost (weight·‖a‖²) of the envs that have one (Ant, AntGoal, HalfCheetah, ... "
-                "and their variants); default the env's own (the paper's 0.005). Gymnasium's Ant-v5 0.5 makes a "
-                "saturated action cost 4 per step: the AntGoal skill of the waypoint experts trains with it, as its "
-                "full-force gait ended episodes with the torso thrown above the healthy range"})
+                "and their variants); default the env's own (the paper's 0.005). The AntGoal skill of the waypoint "
+                "experts trains with 0.1 (a saturated action costs 0.8 per step, below its healthy bonus of 1.0), as "
+                "its full-force gait ended episodes with the torso thrown above the healthy range. A weight at which "
+                "a saturated action costs the healthy bonus or more is refused: ending the episode would pay"})
     max_episode_steps: int = field(default=0, metadata={"help": "episode horizon; 0 = the env's own (Ant: 1000). "
                                                                 "Shorter only for quick checks"})
     eval_every: int = field(default=20_000, metadata={"help": "frames between deterministic evaluations (0 = none)"})
@@ -199,6 +200,29 @@ def make_qvalue(obs_dim: int, act_dim: int, num_cells) -> ValueOperator:
     return ValueOperator(net, in_keys=["observation", "action"])
 
 
+def check_alive_pays(env, cfg: SACExpertConfig) -> None:
+    """Refuse a ``--ctrl-cost-weight`` / ``--healthy-reward`` setting at which, on a body whose episode ends when
+    it is unhealthy, a saturated action costs at least the healthy bonus (``ctrl_cost_weight · action_dim ≥
+    healthy_reward``; the envs' own settings are left alone: the paper's Walker2d has no bonus at all). There a
+    policy still acting at full force earns less than nothing per step and is paid to end its episodes: the AntGoal
+    skill, 60k steps after its control cost went from 0.005 to 0.5 with a bonus of 1.0, ended 19 of 20 composed
+    Ant-Maze episodes with the torso thrown too high, after 88 steps on average."""
+    if cfg.ctrl_cost_weight is None and cfg.healthy_reward is None:
+        return
+    base = env
+    while getattr(base, "base_env", None) not in (None, base):
+        base = base.base_env
+    if not getattr(base, "terminate_when_unhealthy", False) or not hasattr(base, "ctrl_cost_weight"):
+        return
+    dim = base.action_spec.shape[-1]
+    if base.ctrl_cost_weight * dim >= base.healthy_reward:
+        raise ValueError(
+            f"ctrl_cost_weight {base.ctrl_cost_weight:g} x {dim} actions >= healthy_reward {base.healthy_reward:g}: a "
+            f"saturated action would cost more than staying alive pays, so ending the episode would pay. Keep "
+            f"ctrl_cost_weight below healthy_reward / {dim} (= {base.healthy_reward / dim:g}), e.g. --ctrl-cost-weight "
+            f"{base.healthy_reward / dim / 1.25:g}, or raise --healthy-reward.")
+
+
 def build_sac(env, cfg: SACExpertConfig):
     """``(actor, loss, target_updater, optimizer)``: the expert's :class:`OptionActor`, TorchRL's ``SACLoss``
     (v2: twin Q networks, no V network, auto-tuned α) on it, ``SoftUpdate`` and one Adam with three
@@ -255,7 +279,6 @@ def main(argv=None) -> dict:
     cfg = parse_config(SACExpertConfig, argv, presets=PRESETS)
     torch.set_num_threads(cfg.threads)
     run_dir = Path(cfg.run_dir or f"runs/expert-sac-{cfg.env}-s{cfg.seed}")
-    save_config(cfg, run_dir / "config.json")
     env_params = {"max_episode_steps": cfg.max_episode_steps} if cfg.max_episode_steps else {}
     if cfg.goals_per_episode:
         env_params["goals_per_episode"] = cfg.goals_per_episode
@@ -264,7 +287,9 @@ def main(argv=None) -> dict:
     if cfg.ctrl_cost_weight is not None:
         env_params["ctrl_cost_weight"] = cfg.ctrl_cost_weight
     env = make_training_env(cfg.env, 1, num_envs=cfg.num_envs, seed=cfg.seed, **env_params)
+    check_alive_pays(env, cfg)
     eval_env = make_training_env(cfg.env, 1, num_envs=min(cfg.eval_episodes, 10), **env_params)
+    save_config(cfg, run_dir / "config.json")  # after the checks: a refused setting leaves a resumed run's config
     seed_everything(cfg.seed)  # before the networks: their initial weights come from torch's generator
     actor, loss, updater, optimizer = build_sac(env, cfg)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(min(cfg.buffer_size, cfg.total_frames)),

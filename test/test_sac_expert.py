@@ -199,14 +199,30 @@ def test_ctrl_cost_weight_reaches_the_env(tmp_path, monkeypatch):
         return env
 
     monkeypatch.setattr(sac, "make_training_env", spy)
-    sac.main(["--preset", "smoke", "--env", "AntGoal", "--goals-per-episode", "1000", "--ctrl-cost-weight", "0.5",
-              "--total-frames", "200", "--learning-starts", "100", "--eval-every", "0", "--final-episodes", "1",
-              "--max-episode-steps", "20", "--run-dir", str(tmp_path / "a")])
-    assert built and set(built) == {0.5}
+    sac.main(["--preset", "smoke", "--env", "AntGoal", "--goals-per-episode", "1000", "--ctrl-cost-weight", "0.1",
+              "--healthy-reward", "1.0", "--total-frames", "200", "--learning-starts", "100", "--eval-every", "0",
+              "--final-episodes", "1", "--max-episode-steps", "20", "--run-dir", str(tmp_path / "a")])
+    assert built and set(built) == {0.1}
     built.clear()
     sac.main(["--preset", "smoke", "--env", "AntGoal", "--total-frames", "200", "--learning-starts", "100",
               "--eval-every", "0", "--final-episodes", "1", "--max-episode-steps", "20", "--run-dir", str(tmp_path / "b")])
     assert built and set(built) == {0.005}
+
+
+@pytest.mark.parametrize("argv", [["--ctrl-cost-weight", "0.5", "--healthy-reward", "1.0"],  # 0.5 x 8 = 4 >= 1
+                                  ["--ctrl-cost-weight", "0.00625"]])  # x 8 = 0.05, the Ant's own bonus
+def test_a_control_cost_that_makes_ending_the_episode_pay_is_refused(tmp_path, argv):
+    """A saturated action costing the healthy bonus or more pays the policy to end its episodes (the AntGoal skill
+    learned to, at 0.5 with a bonus of 1.0): refused, naming the bound, before the run directory's config is
+    touched."""
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "config.json").write_text("{}")
+    with pytest.raises(ValueError, match=r"saturated action would cost more than staying alive pays.*Keep "
+                                         r"ctrl_cost_weight below healthy_reward / 8"):
+        sac.main(["--preset", "smoke", "--env", "AntGoal", "--goals-per-episode", "1000", *argv,
+                  "--run-dir", str(run_dir)])
+    assert (run_dir / "config.json").read_text() == "{}"
 
 
 def test_presets_parse():

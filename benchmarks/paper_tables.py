@@ -126,7 +126,7 @@ TABLES = {
                      # of 20 on Ant-Maze, 20 to 5 on Ant-Push (results/goal_ant/action_scale_*.json) — a gentler gait,
                      # which this cost asks the skill to learn. A saturated action costs 0.8 per step, below the
                      # bonus: at gymnasium's 0.5 (4 per step) the skill, switched to it at 620k, learned within 60k
-                     # steps to end every episode too high (ending it paid); those steps were discarded and the skill
+                     # steps to end its episodes early (ending them paid); those steps were discarded and the skill
                      # resumed from 620k with 0.1 (its record's configs; train_expert_sac.py refuses such weights)
                      "skill_ctrl_cost_weight": 0.1,
                      "frames": 1_024_000, "gt_frames": 1_000_000, "eval_episodes": 100, "metric": "success",
@@ -727,8 +727,8 @@ def prepare_pending(args, started: set[str] = frozenset(), *, quiet: bool = Fals
     expert run first), with what they need in place: the demonstrations of their sources cached and their
     checkpoints restored from the run cache (or an earlier budget's). The driver calls it when it starts and again
     whenever a run finishes, so runs that waited for it (the learners of a table whose expert was just bundled,
-    reward transfer from a source run just finished) start in the same invocation. ``quiet``: print only the runs
-    it adds (the re-plans while others run)."""
+    reward transfer from a source run just finished) start in the same invocation. ``quiet`` (the re-plans while
+    others run): no reasons for the runs still waiting, and the count only when there are runs to add."""
     pending = [r for r in pending_runs(plan(), args.records, run_key)
                if r["table"] in args.tables and run_key(r) not in started]
     pending, waiting = held_back(pending, args.expert_floor, args.policies)

@@ -147,7 +147,7 @@ class SACExpertConfig:
                                  f"--goals-per-episode 1000 (goals replaced when reached) or leave healthy_reward unset.")
         if self.ctrl_cost_weight is not None and not (math.isfinite(self.ctrl_cost_weight) and self.ctrl_cost_weight >= 0):
             raise ValueError(f"ctrl_cost_weight must be a finite number >= 0, got {self.ctrl_cost_weight}; e.g. "
-                             f"--ctrl-cost-weight 0.5 (gymnasium's Ant-v5), or leave it unset for the env's own.")
+                             f"--ctrl-cost-weight 0.1, or leave it unset for the env's own.")
         if family_defaults(self.env).distribution == "categorical":  # an unknown env raises its own clear error
             raise ValueError(f"env {self.env!r} has a discrete action space. SAC needs a continuous action space; "
                              f"use recipes/train_expert.py (PPO).")

@@ -9,6 +9,8 @@ Tables (``../shared/paper/oirl.tex``):
   500 iterations of 2,048 steps, 100 evaluation episodes; ground truth = PPO 2M steps on each target
   (2 seeds). It needs a strong Ant expert (issue 14.1): its oIRL/AIRL runs wait (the driver says so and runs
   the rest) until the bundled Ant expert returns ≥ 1,000 (``expert_floor``; ``--expert-floor`` lowers the bar).
+  Beyond the paper, reward transfer (PPO 1M steps on each target with a source run's learned reward, at a fixed
+  horizon, seeds 0–1) and its control (PPO on each target's own reward with the same horizon and budget).
 * ``locomotion`` (the locomotion figure): imitation return per iteration on HalfCheetah and Walker2d (AIRL,
   oIRL-2, oIRL-4, 3 seeds, 500 iterations of 2,048 steps; Ant's curves are the gait table's source runs), mean ±
   std bands with the expert's return, ``results/paper_tables/locomotion.png``.
@@ -97,7 +99,11 @@ TABLES = {
              # body whose episode ends when it falls they would pay PPO to fall at once. And on the reward
              # standardised (mean 0, std 1 over random-action steps on the target): the PPO settings assume rewards
              # of order one; at -12 +- 3 per step the first two runs' policy scale collapsed (one update went NaN)
-             "reward_transfer": {"seeds": (0, 1), "frames": 1_000_000, "fixed_horizon": True, "standardize": True},
+             # with, as its control, PPO on each target's own reward at the same fixed horizon and budget (seeds
+             # ground_truth_seeds): the ground truth above trains where falling ends the episode, so beside it
+             # alone a reward-transfer figure would mix the learned reward's effect with the horizon's
+             "reward_transfer": {"seeds": (0, 1), "frames": 1_000_000, "fixed_horizon": True, "standardize": True,
+                                 "ground_truth_seeds": (0, 1)},
              # gaitResults: AIRL / oIRL-2 / oIRL-4 / ground truth, return on the target body
              "paper": {"BigAnt": (-11.6, 4.7, -1.7, 142.9), "AmputatedAnt": (134.3, 122.6, 167.1, 335.4)}},
     # (the plan runs the tables in this order — issue 14's before issue 17's hierarchical table, whose expert run
@@ -169,6 +175,12 @@ def plan() -> list[dict]:
                                      "targets": [target], "seed": seed, "frames": rt["frames"],
                                      "source_frames": spec["frames"], "fixed_horizon": rt["fixed_horizon"],
                                      "standardize": rt["standardize"]})
+        for seed in (rt.get("ground_truth_seeds", ()) if rt else ()):  # the control: the target's own reward
+            for source, targets in spec["tasks"].items():
+                for target in targets:
+                    runs.append({"table": table, "method": "ground truth", "transfer": "reward", "source": source,
+                                 "targets": [target], "seed": seed, "frames": rt["frames"],
+                                 "fixed_horizon": rt["fixed_horizon"]})
     return runs
 
 
@@ -230,7 +242,8 @@ def continue_expert_runs(runs: list[dict], run_dir: Path, cache: Path) -> list[s
 
 
 def is_reward_transfer(run: dict) -> bool:
-    """A reward-transfer run (PPO on a target with a source run's learned reward), not a direct-transfer one."""
+    """A reward-transfer run (PPO on a target with a source run's learned reward; method ``"ground truth"``: its
+    control, PPO on the target's own reward with the same horizon and budget), not a direct-transfer one."""
     return run.get("transfer") == "reward"
 
 
@@ -248,6 +261,9 @@ def held_back(runs: list[dict], floor: float | None = None,
     reward-transfer run waits for its source run's bundled learned reward (under ``policies``)."""
     ready, reasons = [], {}
     for run in runs:
+        if is_reward_transfer(run) and run["method"] == "ground truth":  # the control needs no source run
+            ready.append(run)
+            continue
         if is_reward_transfer(run):
             src = run_key(source_run(run))
             if reward_path(policies / run["source"] / f"{src}.pt").is_file():
@@ -288,7 +304,8 @@ def held_back(runs: list[dict], floor: float | None = None,
 
 def run_key(run: dict) -> str:
     if is_reward_transfer(run):
-        return f"{run['table']}-{run['method']}-reward-{run['targets'][0]}-s{run['seed']}-f{run['frames']}"
+        return (f"{run['table']}-{run['method'].replace(' ', '_')}-reward-{run['targets'][0]}-s{run['seed']}"
+                f"-f{run['frames']}")
     where = run.get("body") or (run["targets"][0] if run["method"] == "ground truth" else run["source"])
     return f"{run['table']}-{run['method'].replace(' ', '_')}-{where}-s{run['seed']}-f{run['frames']}"
 
@@ -399,7 +416,8 @@ def bundle_finished(records: Path, run_dir: Path, policies: Path) -> list[str]:
         key = run_key(run)
         bundled = policies / run["source"] / f"{key}.pt"
         complete = bundled.is_file() and (run["method"] == "ground truth" or reward_path(bundled).is_file())
-        if run["table"] not in BUNDLED_TABLES or not (records / f"{key}.json").is_file() or complete:
+        if (run["table"] not in BUNDLED_TABLES or is_reward_transfer(run) or not (records / f"{key}.json").is_file()
+                or complete):  # reward-transfer policies are not bundled
             continue
         if not (run_dir / key / CHECKPOINT).is_file():
             print(f"cannot bundle {key}: no checkpoint under {run_dir / key} (its run directory is gone; rerun it "
@@ -432,7 +450,16 @@ def reward_transfer(run: dict, where: Path, policies: Path) -> dict:
     """PPO (one option) on the run's target, rewarded by the source run's bundled learned reward (the K > 1 heads
     weighed by its option selector, :func:`~torchrl_oirl.runs.oirl.train_on_learned_reward`; resumes from
     ``where``; the training envs at a fixed horizon if ``run["fixed_horizon"]``, the reward standardised if
-    ``run["standardize"]``), evaluated on the target's own reward and rule over the table's episodes."""
+    ``run["standardize"]``), evaluated on the target's own reward and rule over the table's episodes. Its control
+    (method ``"ground truth"``): PPO on the target's own reward, with the same horizon and budget."""
+    target = run["targets"][0]
+    if run["method"] == "ground truth":
+        spec = TABLES[run["table"]]
+        actor = ground_truth_policy(target, total_frames=run["frames"], seed=run["seed"], run_dir=where,
+                                    eval_episodes=min(spec["eval_episodes"], 10), progress=False,
+                                    compile=spec.get("compile", False), fixed_horizon=run["fixed_horizon"])
+        res = evaluate_on(target, actor, spec["eval_episodes"], run["seed"])  # as train_on_learned_reward evaluates
+        return {target: {"return_mean": res["mean"], "return_std": res["std"], "episodes": res["episodes"]}}
     actor, disc = load_paper_reward(policies / run["source"] / f"{run_key(source_run(run))}.pt")
     target = run["targets"][0]
     res = train_on_learned_reward(target_env=target, discriminator=disc,
@@ -531,6 +558,18 @@ def _reward_transfer_lines(rt_rows: list[dict], rows: list[dict], spec: dict, ta
             frac = f", {statistics.fmean(vals) / gt_means[target]:.2f} of GT" if vals and gt_means.get(target) else ""
             cells.append(f"{_mean_std(vals)} (n={len(vals)}){frac}")
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    if rt.get("ground_truth_seeds"):  # the control: how much of a row's figure the horizon alone gives
+        cells = []
+        for target in targets:
+            vals = [r["evals"][target]["return_mean"] for r in rt_rows if r["method"] == "ground truth"
+                    and target in r["evals"]]
+            per_seed += [[r["table"], "ground truth", target, r["seed"], "reward transfer control",
+                          r["evals"][target]["return_mean"]] for r in rt_rows
+                         if r["method"] == "ground truth" and target in r["evals"]]
+            frac = f", {statistics.fmean(vals) / gt_means[target]:.2f} of GT" if vals and gt_means.get(target) else ""
+            cells.append(f"{_mean_std(vals)} (n={len(vals)}){frac}")
+        lines.append(f"| PPO on the target's own reward, same horizon and budget (seeds "
+                     f"{', '.join(map(str, rt['ground_truth_seeds']))}) | " + " | ".join(cells) + " |")
     return lines + [""]
 
 

@@ -22,6 +22,8 @@ def test_plan_covers_every_cell_once():
             for method in paper_tables.METHODS:
                 assert len([r for r in rows if r["method"] == method and target in r["targets"]]) == len(spec["seeds"])
                 assert len([r for r in rt_rows if r["method"] == method and r["targets"] == [target]]) == len(rt_seeds)
+            control = [r for r in rt_rows if r["method"] == "ground truth" and r["targets"] == [target]]
+            assert len(control) == len(spec.get("reward_transfer", {}).get("ground_truth_seeds", ()))
             gt = [r for r in rows if r["method"] == "ground truth" and target in r["targets"]]
             assert len(gt) == len(spec["gt_seeds"]), (table, target)
 
@@ -368,3 +370,43 @@ def test_the_driver_replans_for_runs_released_while_it_runs(tmp_path, monkeypatc
     assert seen["more"](set(keys)) == []
     paper_tables.main([*argv, "--max-runs", "3"])
     assert len(seen["pending"]) == 3 and seen["more"] is None
+
+
+def test_reward_transfer_has_a_ground_truth_control_at_the_same_horizon(tmp_path, monkeypatch):
+    """PPO on each target's own reward with the reward-transfer runs' horizon and budget: it waits for nothing,
+    trains with fixed_horizon, is not bundled, and is reported in the reward-transfer table only."""
+    spec = paper_tables.TABLES["gait"]["reward_transfer"]
+    control = [r for r in paper_tables.plan() if paper_tables.is_reward_transfer(r) and r["method"] == "ground truth"]
+    assert {(r["targets"][0], r["seed"]) for r in control} == {(t, s) for t in ("BigAnt", "AmputatedAnt")
+                                                                for s in spec["ground_truth_seeds"]}
+    run = next(r for r in control if r["targets"] == ["BigAnt"] and r["seed"] == 0)
+    assert paper_tables.run_key(run) == "gait-ground_truth-reward-BigAnt-s0-f1000000"
+    assert (run["frames"], run["fixed_horizon"]) == (spec["frames"], True)
+    assert paper_tables.held_back([run], policies=tmp_path) == ([run], [])  # no learned reward to wait for
+    trained = {}
+
+    def fake_gt(env_name, **kw):
+        trained.update(kw, env=env_name)
+        return "actor"
+
+    monkeypatch.setattr(paper_tables, "ground_truth_policy", fake_gt)
+    monkeypatch.setattr(paper_tables, "evaluate_on", lambda env, actor, n, seed: {"mean": 300.0, "std": 1.0, "episodes": n})
+    evals = paper_tables.reward_transfer(run, tmp_path / "run", tmp_path)
+    assert evals == {"BigAnt": {"return_mean": 300.0, "return_std": 1.0, "episodes": 100}}
+    assert (trained["env"], trained["fixed_horizon"], trained["total_frames"]) == ("BigAnt", True, spec["frames"])
+    records = tmp_path / "records"
+    records.mkdir()
+    gt = next(r for r in paper_tables.plan() if r["table"] == "gait" and r["method"] == "ground truth"
+              and not paper_tables.is_reward_transfer(r) and r["targets"] == ["BigAnt"])
+    for r, v in ((gt, 100.0), (run, 300.0)):
+        record = {**r, "evals": {"BigAnt": {"return_mean": v, "return_std": 0.0, "episodes": 100}}, "curve_eval_return": []}
+        (records / f"{paper_tables.run_key(r)}.json").write_text(json.dumps(record))
+    out = tmp_path / "RESULTS.md"
+    paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
+    text = out.read_text()
+    assert "| ground truth | 100.00 (n=1) [142.9], 1.00 of GT |" in text  # the direct table's ground truth: the control not in it
+    assert "| PPO on the target's own reward, same horizon and budget (seeds 0, 1) | 300.00 (n=1), 3.00 of GT |" in text
+    ckpt = tmp_path / "runs" / paper_tables.run_key(run) / paper_tables.CHECKPOINT
+    ckpt.parent.mkdir(parents=True)
+    ckpt.write_bytes(b"x")  # a finished run directory: still not one to bundle
+    assert paper_tables.bundle_finished(records, tmp_path / "runs", tmp_path / "policies") == []

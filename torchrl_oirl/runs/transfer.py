@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from torchrl_oirl.objectives import PPOCLoss
-from torchrl_oirl.runs.common import build_policy, family_defaults, make_training_env, trainer_config
+from torchrl_oirl.runs.common import build_policy, family_defaults, learner_env_params, make_training_env, trainer_config
 from torchrl_oirl.runs.config import TRAIN_FIELDS, OIRLTrainingConfig, validate_training_fields
 from torchrl_oirl.runs.entry import recipe_command, run_recipe
 from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
@@ -111,12 +111,16 @@ def train_ground_truth(env_name: str, *, total_frames: int, seed: int, run_dir: 
 
 
 def ground_truth_policy(env_name: str, *, total_frames: int, seed: int, run_dir: str | Path, eval_episodes: int = 10,
-                        device: str = "cpu", logger: str = "csv", progress: bool = True, compile: bool = False):
+                        device: str = "cpu", logger: str = "csv", progress: bool = True, compile: bool = False,
+                        fixed_horizon: bool = False):
     """PPO (one option) trained on ``env_name``'s own reward; resumes from ``run_dir`` (a finished run
-    only loads its weights; ``compile``: :attr:`OnPolicyConfig.compile`). Returns the actor."""
+    only loads its weights; ``compile``: :attr:`OnPolicyConfig.compile`; ``fixed_horizon``: the training envs run
+    each episode to its time limit, as the reward-transfer runs' do — evaluation keeps the env's own rule).
+    Returns the actor."""
     seed_everything(seed)  # before the networks: their initial weights come from torch's generator
     n_envs = family_defaults(env_name).num_envs
-    env_fn = lambda: make_training_env(env_name, 1, num_envs=n_envs)  # noqa: E731
+    train = learner_env_params(env_name, fixed_horizon)
+    env_fn = lambda: make_training_env(env_name, 1, num_envs=n_envs, **train)  # noqa: E731
     spec_env = env_fn()  # for the policy's specs only: the trainer builds its own envs
     actor, critic, _ = build_policy(spec_env, 1, env_name)
     spec_env.close()

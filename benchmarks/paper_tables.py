@@ -127,14 +127,15 @@ TABLES = {
                      # by ending episodes with the torso above the Ant's healthy range (results/goal_ant/), which this
                      # makes cost ~100 in value; the Ant's skill switched to it at 380k steps (its record's configs)
                      "skill_healthy_reward": 1.0,
-                     # and its control cost (0.1, not the paper's 0.005): the composed experts still ended most
-                     # episodes too high or upside down, and halving the skill's actions cut those endings from 18 to 6
-                     # of 20 on Ant-Maze, 20 to 5 on Ant-Push (results/goal_ant/action_scale_*.json) — a gentler gait,
-                     # which this cost asks the skill to learn. A saturated action costs 0.8 per step, below the
-                     # bonus: at gymnasium's 0.5 (4 per step) the skill, switched to it at 620k, learned within 60k
-                     # steps to end its episodes early (ending them paid); those steps were discarded and the skill
-                     # resumed from 620k with 0.1 (its record's configs; train_expert_sac.py refuses such weights)
-                     "skill_ctrl_cost_weight": 0.1,
+                     # and a bound on its force: the policy acts within [-0.6, 0.6] (train_expert_sac.py
+                     # --action-bound). The composed experts still ended most episodes too high or upside down, and
+                     # the 540k skill with its actions scaled by 0.5 / 0.6 after training reached Ant-Maze 0.90 / 0.80
+                     # (Ant-Push 0.00, out of time / 0.30) on 20 episodes (results/goal_ant/action_scale_*.json): a
+                     # gentler gait, which the bound makes the skill learn to be fast in. Tried first and discarded
+                     # (their steps too): a control cost of 0.5 from 620k (a saturated action then cost more than the
+                     # bonus and the skill learned to end its episodes), then 0.1 (680k: no better, composed success
+                     # falling since 540k). The skill resumed from its 540k checkpoint with the bound (its configs).
+                     "skill_action_bound": 0.6,
                      "frames": 1_024_000, "gt_frames": 1_000_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
@@ -329,7 +330,7 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     """The waypoint expert's construction on ``run["body"]`` — the hierarchical table's demonstrators (the normal
     Ant, :func:`expert_run`) and its ground truth (each target body): SAC (``recipes/train_expert_sac.py``) trains
     the goal-reaching locomotion skill on ``<body>AntGoal`` with goals replaced when reached and the table's
-    ``skill_healthy_reward`` and ``skill_ctrl_cost_weight`` (resuming from
+    ``skill_healthy_reward`` and ``skill_action_bound`` (resuming from
     ``where``), then ``recipes/train_goal_ant.py --goal-policy`` steers it with the waypoint planner on each of
     ``run["targets"]`` and measures the composed expert's success over ``episodes`` episodes (the experts are
     written to ``where/composed/<env>.pt``). Returns ``{env: cell}``; the skill's own AntGoal figures are in
@@ -339,7 +340,7 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     skill = where / f"{goal_env}-sac.pt"
     subprocess.run([sys.executable, str(ROOT / "recipes" / "train_expert_sac.py"), "--env", goal_env,
                     "--goals-per-episode", "1000", "--healthy-reward", str(TABLES[run["table"]]["skill_healthy_reward"]),
-                    "--ctrl-cost-weight", str(TABLES[run["table"]]["skill_ctrl_cost_weight"]),
+                    "--action-bound", str(TABLES[run["table"]]["skill_action_bound"]),
                     "--total-frames", str(run["frames"]), "--seed", str(run["seed"]),
                     "--checkpoint-every", "10000", "--final-episodes", str(episodes), "--run-dir", str(where),
                     "--export", str(skill)], check=True, cwd=ROOT)

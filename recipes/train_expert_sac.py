@@ -91,10 +91,14 @@ class SACExpertConfig:
                 "--goals-per-episode > 1 on AntGoal (one goal: reaching it would end the episode and forgo the bonus)"})
     ctrl_cost_weight: float | None = field(default=None, metadata={
         "help": "the weight of the control cost (weight·‖a‖²) of the envs that have one (Ant, AntGoal, HalfCheetah, ... "
-                "and their variants); default the env's own (the paper's 0.005). The AntGoal skill of the waypoint "
-                "experts trains with 0.1 (a saturated action costs 0.8 per step, below its healthy bonus of 1.0), as "
-                "its full-force gait ended episodes with the torso thrown above the healthy range. A weight at which "
-                "a saturated action costs the healthy bonus or more is refused: ending the episode would pay"})
+                "and their variants); default the env's own (the paper's 0.005). A weight at which a saturated action "
+                "costs the healthy bonus or more is refused: ending the episode would pay (at 0.5 with a bonus of 1.0 "
+                "the AntGoal skill learned to end its episodes within 60k steps)"})
+    action_bound: float | None = field(default=None, metadata={
+        "help": "act within [-b, b] (inside the env's action box): a skill whose force is bounded below the body's. "
+                "The AntGoal skill of the waypoint experts trains with 0.6: scaled after training, its actions at 0.5-0.6 "
+                "removed most composed failures (results/goal_ant/). A resumed run takes this bound, not its "
+                "checkpoint's; default: the env's box"})
     max_episode_steps: int = field(default=0, metadata={"help": "episode horizon; 0 = the env's own (Ant: 1000). "
                                                                 "Shorter only for quick checks"})
     eval_every: int = field(default=20_000, metadata={"help": "frames between deterministic evaluations (0 = none)"})
@@ -148,6 +152,9 @@ class SACExpertConfig:
         if self.ctrl_cost_weight is not None and not (math.isfinite(self.ctrl_cost_weight) and self.ctrl_cost_weight >= 0):
             raise ValueError(f"ctrl_cost_weight must be a finite number >= 0, got {self.ctrl_cost_weight}; e.g. "
                              f"--ctrl-cost-weight 0.1, or leave it unset for the env's own.")
+        if self.action_bound is not None and not (math.isfinite(self.action_bound) and self.action_bound > 0):
+            raise ValueError(f"action_bound must be a finite number > 0, got {self.action_bound}; e.g. --action-bound "
+                             f"0.6, or leave it unset for the env's action box.")
         if family_defaults(self.env).distribution == "categorical":  # an unknown env raises its own clear error
             raise ValueError(f"env {self.env!r} has a discrete action space. SAC needs a continuous action space; "
                              f"use recipes/train_expert.py (PPO).")
@@ -177,8 +184,9 @@ class OptionZeroGaussian(nn.Module):
 
 def expert_arch(cfg: SACExpertConfig) -> dict:
     """The ``make_option_actor_critic`` keywords of the exported expert (stored in the file)."""
-    return {"num_cells": tuple(cfg.num_cells), "normalize_observations": False, "distribution": "tanh_normal",
+    arch = {"num_cells": tuple(cfg.num_cells), "normalize_observations": False, "distribution": "tanh_normal",
             "state_dependent_scale": True}
+    return arch if cfg.action_bound is None else {**arch, "action_bound": cfg.action_bound}
 
 
 def make_sac_actor(actor: OptionActor, action_spec) -> ProbabilisticActor:
@@ -198,6 +206,21 @@ def make_qvalue(obs_dim: int, act_dim: int, num_cells) -> ValueOperator:
     """Q(s, a): a ReLU MLP on ``[observation, action]`` writing ``"state_action_value"``."""
     net = MLP(in_features=obs_dim + act_dim, out_features=1, num_cells=list(num_cells), activation_class=nn.ReLU)
     return ValueOperator(net, in_keys=["observation", "action"])
+
+
+_BOUNDS = ("intra_option_policy.low", "intra_option_policy.high")
+
+
+def with_config_bounds(state: dict, actor: OptionActor) -> None:
+    """Put ``actor``'s action bounds (this run's ``--action-bound``) into a checkpoint's actor and loss state, in
+    place: the bounds are buffers, so loading the checkpoint would otherwise bring back the bounds it was trained
+    with."""
+    ours = {suffix: value for name, value in actor.state_dict().items() for suffix in _BOUNDS if name.endswith(suffix)}
+    for part in ("actor", "loss"):
+        for name in state[part]:
+            for suffix in _BOUNDS:
+                if name.endswith(suffix):
+                    state[part][name] = ours[suffix].clone()
 
 
 def check_alive_pays(env, cfg: SACExpertConfig) -> None:
@@ -308,6 +331,7 @@ def main(argv=None) -> dict:
         if state.get("kind") != "sac-expert" or theirs != ours:
             raise CheckpointError(f"{ckpt_path} is not a checkpoint of this SAC run (it has {theirs}, this run "
                                   f"{ours}); pass another --run-dir or delete the checkpoint to start afresh.")
+        with_config_bounds(state, actor)
         loss.load_state_dict(state["loss"])
         actor.load_state_dict(state["actor"])
         optimizer.load_state_dict(state["optimizer"])

@@ -164,8 +164,10 @@ def test_rerun_resumes_from_the_checkpoint(toy_run):
     ({"env": "AntGoal", "goals_per_episode": -1}, r"goals_per_episode must be >= 0, got -1"),
     ({"env": "AntGoal", "healthy_reward": 1.0}, r"pays the skill to avoid its goal.*--goals-per-episode 1000"),
     ({"healthy_reward": float("nan")}, r"healthy_reward must be a finite number"),
-    ({"ctrl_cost_weight": -0.5}, r"ctrl_cost_weight must be a finite number >= 0, got -0.5; e.g. --ctrl-cost-weight 0.5"),
+    ({"ctrl_cost_weight": -0.5}, r"ctrl_cost_weight must be a finite number >= 0, got -0.5; e.g. --ctrl-cost-weight 0.1"),
     ({"ctrl_cost_weight": float("inf")}, r"ctrl_cost_weight must be a finite number >= 0"),
+    ({"action_bound": 0.0}, r"action_bound must be a finite number > 0, got 0.0; e.g. --action-bound 0.6"),
+    ({"action_bound": float("nan")}, r"action_bound must be a finite number > 0"),
 ])
 def test_bad_settings_name_the_field_and_the_fix(kw, message):
     cfg = sac.SACExpertConfig(**kw)
@@ -249,3 +251,29 @@ def test_a_sac_goal_policy_drives_the_waypoint_expert(tmp_path):
     td = maze.reset()
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         torch.testing.assert_close(loaded(td.clone())["action"], WaypointExpert(planner, actor)(td.clone())["action"])
+
+
+def test_an_action_bound_holds_from_the_start_and_over_a_resume(tmp_path):
+    """--action-bound b: the policy acts within [-b, b] (its exported expert too), and a run resumed with another
+    bound acts within the new one (the bounds are buffers: the checkpoint's must not come back)."""
+    from torchrl_oirl.experts.store import load_expert
+    from torchrl_oirl.runs import make_training_env
+
+    run = tmp_path / "run"
+    common = ["--preset", "smoke", "--env", "AntGoal", "--goals-per-episode", "1000", "--learning-starts", "100",
+              "--eval-every", "0", "--final-episodes", "1", "--max-episode-steps", "20", "--run-dir", str(run)]
+    sac.main([*common, "--total-frames", "200", "--export", str(tmp_path / "a.pt")])
+    env = make_training_env("AntGoal", 1, num_envs=4, seed=0)
+    unbounded, _ = load_expert(tmp_path / "a.pt", env)
+    assert unbounded.intra_option_policy.high.tolist() == [1.0] * 8
+    sac.main([*common, "--total-frames", "400", "--action-bound", "0.6", "--export", str(tmp_path / "b.pt")])
+    state = torch.load(run / "checkpoints" / "latest.pt", map_location="cpu", weights_only=False)
+    assert state["frames"] == 400 and state["configs"][-1]["action_bound"] == 0.6
+    bounds = [v for k, v in {**state["actor"], **state["loss"]}.items() if k.endswith("intra_option_policy.high")]
+    assert len(bounds) == 2 and all(torch.allclose(b, torch.full((8,), 0.6)) for b in bounds)
+    bounded, _ = load_expert(tmp_path / "b.pt", env)
+    td = env.reset()
+    for _ in range(5):
+        td = bounded(td)
+        assert td["action"].abs().max() <= 0.6 + 1e-6
+        td = env.step(td)["next"]

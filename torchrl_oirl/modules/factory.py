@@ -87,6 +87,7 @@ def make_option_actor_critic(
     detach_termination: bool = False,
     initial_termination_prob: float | None = None,
     state_dependent_scale: bool = False,
+    action_bound: float | None = None,
 ) -> tuple[OptionActor, OptionCritic]:
     """An :class:`OptionActor` and :class:`OptionCritic` sized from ``env``'s specs.
 
@@ -109,6 +110,10 @@ def make_option_actor_critic(
 
     ``state_dependent_scale=True``: the Gaussian policies' scale is a head output, not a per-option
     parameter (SAC needs a state-dependent scale; see ``recipes/train_expert_sac.py``).
+
+    ``action_bound=b``: the Gaussian policies act within ``[−b, b]`` (intersected with the action spec's box), a
+    policy whose force is bounded below the body's (the waypoint experts' skill, ``recipes/train_expert_sac.py
+    --action-bound``); ``None``: the spec's box.
 
     Example:
         >>> from torchrl.envs import GymEnv
@@ -149,6 +154,11 @@ def make_option_actor_critic(
     else:
         low, high = action_spec.space.low, action_spec.space.high
         act_dim = action_spec.shape[-1]
+        if action_bound is not None:
+            if not (math.isfinite(action_bound) and action_bound > 0):
+                raise ValueError(f"action_bound must be a finite number > 0, got {action_bound!r} (None: the action "
+                                 f"spec's box).")
+            low, high = low.clamp(min=-action_bound), high.clamp(max=action_bound)
         intra = GaussianIntraOptionPolicy(
             actor_trunk,
             num_options,

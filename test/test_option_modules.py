@@ -436,3 +436,19 @@ def test_detached_termination_trains_the_trunk_by_pi_omega_alone():
             assert all(g is None for g in trunk_grads)
         else:
             assert all(g is not None and g.abs().sum() > 0 for g in trunk_grads)
+
+
+def test_an_action_bound_narrows_the_policys_box():
+    """action_bound=b: the Gaussian policies act within [-b, b] ∩ the spec's box; a bound must be positive."""
+    from torchrl_oirl.modules import make_option_actor_critic
+
+    env = make_option_env(GymEnv("Pendulum-v1"), 2)  # torque in [-2, 2]
+    actor, _ = make_option_actor_critic(env, 2, action_bound=0.5)
+    assert actor.intra_option_policy.low.tolist() == [-0.5] and actor.intra_option_policy.high.tolist() == [0.5]
+    wide, _ = make_option_actor_critic(env, 2, action_bound=3.0)  # wider than the box: the box
+    assert wide.intra_option_policy.high.tolist() == [2.0]
+    with set_exploration_type(ExplorationType.RANDOM):
+        td = actor(env.reset())
+    assert td["action"].abs().max() <= 0.5
+    with pytest.raises(ValueError, match=r"action_bound must be a finite number > 0, got -1"):
+        make_option_actor_critic(env, 2, action_bound=-1.0)

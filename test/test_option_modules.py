@@ -440,8 +440,6 @@ def test_detached_termination_trains_the_trunk_by_pi_omega_alone():
 
 def test_an_action_bound_narrows_the_policys_box():
     """action_bound=b: the Gaussian policies act within [-b, b] ∩ the spec's box; a bound must be positive."""
-    from torchrl_oirl.modules import make_option_actor_critic
-
     env = make_option_env(GymEnv("Pendulum-v1"), 2)  # torque in [-2, 2]
     actor, _ = make_option_actor_critic(env, 2, action_bound=0.5)
     assert actor.intra_option_policy.low.tolist() == [-0.5] and actor.intra_option_policy.high.tolist() == [0.5]

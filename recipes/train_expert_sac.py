@@ -96,9 +96,9 @@ class SACExpertConfig:
                 "the AntGoal skill learned to end its episodes within 60k steps)"})
     action_bound: float | None = field(default=None, metadata={
         "help": "act within [-b, b] (inside the env's action box): a skill whose force is bounded below the body's. "
-                "The AntGoal skill of the waypoint experts trains with 0.6: scaled after training, its actions at 0.5-0.6 "
-                "removed most composed failures (results/goal_ant/). A resumed run takes this bound, not its "
-                "checkpoint's; default: the env's box"})
+                "The AntGoal skill of the waypoint experts trains with 0.6: with its actions scaled by 0.5-0.6 after "
+                "training, the 540k skill's composed Ant-Maze success rose from 0.2 to 0.8-0.9 (results/goal_ant/). A "
+                "resumed run takes this bound, not its checkpoint's; default: the env's box"})
     max_episode_steps: int = field(default=0, metadata={"help": "episode horizon; 0 = the env's own (Ant: 1000). "
                                                                 "Shorter only for quick checks"})
     eval_every: int = field(default=20_000, metadata={"help": "frames between deterministic evaluations (0 = none)"})

@@ -462,7 +462,6 @@ def reward_transfer(run: dict, where: Path, policies: Path) -> dict:
         res = evaluate_on(target, actor, spec["eval_episodes"], run["seed"])  # as train_on_learned_reward evaluates
         return {target: {"return_mean": res["mean"], "return_std": res["std"], "episodes": res["episodes"]}}
     actor, disc = load_paper_reward(policies / run["source"] / f"{run_key(source_run(run))}.pt")
-    target = run["targets"][0]
     res = train_on_learned_reward(target_env=target, discriminator=disc,
                                   option_selector=actor.selector if actor.num_options > 1 else None,
                                   total_frames=run["frames"], seed=run["seed"], run_dir=where,

@@ -777,7 +777,10 @@ def prepare_pending(args, started: set[str] = frozenset(), *, quiet: bool = Fals
     pending = pending[: args.max_runs] if args.max_runs else pending
     if not quiet or pending:
         print(f"{len(pending)} pending run(s) to do now; {args.workers} at a time", flush=True)
-    sources = sorted({r["source"] for r in pending if r["method"] in METHODS and not is_reward_transfer(r)})
+    def learns_from_demos(r: dict) -> bool:  # an oIRL/AIRL run on its source's demonstrations
+        return r["method"] in METHODS and not is_reward_transfer(r)
+
+    sources = sorted({r["source"] for r in pending if learns_from_demos(r)})
     for source in list(sources):  # each needs its bundled expert (Ant-Maze / Ant-Push: a waypoint expert)
         try:
             resolve_experts([source], ())
@@ -785,7 +788,7 @@ def prepare_pending(args, started: set[str] = frozenset(), *, quiet: bool = Fals
             if not quiet:
                 raise SystemExit(f"{err}\nOr leave that table out (--tables).") from None
             print(f"{err}\nThe runs on {source} wait for it.", flush=True)  # runs are under way: go on with the others
-            pending = [r for r in pending if r["source"] != source or r["method"] not in METHODS or is_reward_transfer(r)]
+            pending = [r for r in pending if r["source"] != source or not learns_from_demos(r)]
             sources.remove(source)
     for source in sources:
         expert_demonstrations(source, source, 50, 0)  # fill the demo cache before the workers share it

@@ -110,7 +110,7 @@ def run_workers(script: str, runs: Sequence[dict], key: Callable[[dict], str], *
     finished_since = False  # re-plan only when a finished run may have made new runs possible
     while True:
         if more is not None and finished_since and not queue and len(active) < workers:
-            queue, finished_since = [r for r in more(set(started)) if key(r) not in started], False
+            queue, finished_since = list(more(set(started))), False  # the loop below skips started keys
         if not (queue or active):
             return done
         while queue and len(active) < workers:

@@ -136,6 +136,12 @@ TABLES = {
                      # bonus and the skill learned to end its episodes), then 0.1 (680k: no better, composed success
                      # falling since 540k). The skill resumed from its 540k checkpoint with the bound (its configs).
                      "skill_action_bound": 0.6,
+                     # and upside down is unhealthy (train_expert_sac.py --healthy-upright): at 620k, 30k steps
+                     # into the bound, the skill's most common failure was lying on its back until the time limit
+                     # (AntGoal 4, Ant-Maze 7, Ant-Push 9 of 20 episodes each; results/goal_ant/), which the
+                     # height rule does not end and the bonus kept paying for. The Ant's skill switched to it at
+                     # its 640k checkpoint (its configs).
+                     "skill_healthy_upright": True,
                      "frames": 1_024_000, "gt_frames": 1_000_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
@@ -330,7 +336,7 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     """The waypoint expert's construction on ``run["body"]`` — the hierarchical table's demonstrators (the normal
     Ant, :func:`expert_run`) and its ground truth (each target body): SAC (``recipes/train_expert_sac.py``) trains
     the goal-reaching locomotion skill on ``<body>AntGoal`` with goals replaced when reached and the table's
-    ``skill_healthy_reward`` and ``skill_action_bound`` (resuming from
+    ``skill_healthy_reward``, ``skill_action_bound`` and ``skill_healthy_upright`` (resuming from
     ``where``), then ``recipes/train_goal_ant.py --goal-policy`` steers it with the waypoint planner on each of
     ``run["targets"]`` and measures the composed expert's success over ``episodes`` episodes (the experts are
     written to ``where/composed/<env>.pt``). Returns ``{env: cell}``; the skill's own AntGoal figures are in
@@ -341,6 +347,7 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     subprocess.run([sys.executable, str(ROOT / "recipes" / "train_expert_sac.py"), "--env", goal_env,
                     "--goals-per-episode", "1000", "--healthy-reward", str(TABLES[run["table"]]["skill_healthy_reward"]),
                     "--action-bound", str(TABLES[run["table"]]["skill_action_bound"]),
+                    "--healthy-upright", str(TABLES[run["table"]]["skill_healthy_upright"]).lower(),
                     "--total-frames", str(run["frames"]), "--seed", str(run["seed"]),
                     "--checkpoint-every", "10000", "--final-episodes", str(episodes), "--run-dir", str(where),
                     "--export", str(skill)], check=True, cwd=ROOT)
@@ -460,13 +467,13 @@ def reward_transfer(run: dict, where: Path, policies: Path) -> dict:
                                     eval_episodes=min(spec["eval_episodes"], 10), progress=False,
                                     compile=spec.get("compile", False), fixed_horizon=run["fixed_horizon"])
         res = evaluate_on(target, actor, spec["eval_episodes"], run["seed"])  # as train_on_learned_reward evaluates
-        return {target: {"return_mean": res["mean"], "return_std": res["std"], "episodes": res["episodes"]}}
-    actor, disc = load_paper_reward(policies / run["source"] / f"{run_key(source_run(run))}.pt")
-    res = train_on_learned_reward(target_env=target, discriminator=disc,
-                                  option_selector=actor.selector if actor.num_options > 1 else None,
-                                  total_frames=run["frames"], seed=run["seed"], run_dir=where,
-                                  eval_episodes=TABLES[run["table"]]["eval_episodes"], progress=False,
-                                  fixed_horizon=run["fixed_horizon"], standardize=run["standardize"])
+    else:
+        actor, disc = load_paper_reward(policies / run["source"] / f"{run_key(source_run(run))}.pt")
+        res = train_on_learned_reward(target_env=target, discriminator=disc,
+                                      option_selector=actor.selector if actor.num_options > 1 else None,
+                                      total_frames=run["frames"], seed=run["seed"], run_dir=where,
+                                      eval_episodes=TABLES[run["table"]]["eval_episodes"], progress=False,
+                                      fixed_horizon=run["fixed_horizon"], standardize=run["standardize"])
     return {target: {"return_mean": res["mean"], "return_std": res["std"], "episodes": res["episodes"]}}
 
 
@@ -549,27 +556,22 @@ def _reward_transfer_lines(rt_rows: list[dict], rows: list[dict], spec: dict, ta
              f"({spec['eval_episodes']} episodes):", "", "| method | " + " | ".join(targets) + " |",
              "|---|" + "---|" * len(targets)]
     gt_means = _ground_truth_means(rows, targets, "evals", "return_mean")
-    for method in METHODS:
-        cells = []
+
+    def cells(method: str, what: str) -> str:  # one row's cells; appends its per-seed values
+        out = []
         for target in targets:
-            vals = [r["evals"][target]["return_mean"] for r in rt_rows if r["method"] == method and target in r["evals"]]
-            per_seed += [[r["table"], method, target, r["seed"], "reward transfer", r["evals"][target]["return_mean"]]
-                         for r in rt_rows if r["method"] == method and target in r["evals"]]
+            hits = [r for r in rt_rows if r["method"] == method and target in r["evals"]]
+            vals = [r["evals"][target]["return_mean"] for r in hits]
+            per_seed.extend([r["table"], method, target, r["seed"], what, v] for r, v in zip(hits, vals))
             frac = f", {statistics.fmean(vals) / gt_means[target]:.2f} of GT" if vals and gt_means.get(target) else ""
-            cells.append(f"{_mean_std(vals)} (n={len(vals)}){frac}")
-        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+            out.append(f"{_mean_std(vals)} (n={len(vals)}){frac}")
+        return " | ".join(out)
+
+    lines += [f"| {method} | {cells(method, 'reward transfer')} |" for method in METHODS]
     if rt.get("ground_truth_seeds"):  # the control: how much of a row's figure the horizon alone gives
-        cells = []
-        for target in targets:
-            vals = [r["evals"][target]["return_mean"] for r in rt_rows if r["method"] == "ground truth"
-                    and target in r["evals"]]
-            per_seed += [[r["table"], "ground truth", target, r["seed"], "reward transfer control",
-                          r["evals"][target]["return_mean"]] for r in rt_rows
-                         if r["method"] == "ground truth" and target in r["evals"]]
-            frac = f", {statistics.fmean(vals) / gt_means[target]:.2f} of GT" if vals and gt_means.get(target) else ""
-            cells.append(f"{_mean_std(vals)} (n={len(vals)}){frac}")
         lines.append(f"| PPO on the target's own reward, same horizon and budget (seeds "
-                     f"{', '.join(map(str, rt['ground_truth_seeds']))}) | " + " | ".join(cells) + " |")
+                     f"{', '.join(map(str, rt['ground_truth_seeds']))}) | "
+                     f"{cells('ground truth', 'reward transfer control')} |")
     return lines + [""]
 
 

@@ -47,6 +47,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 
 from torchrl_oirl.cli import parse_config, save_config
 from torchrl_oirl.data.demos import atomic_file
+from torchrl_oirl.envs import innermost_env
 from torchrl_oirl.experts import save_expert
 from torchrl_oirl.modules import OptionActor, make_option_actor_critic
 from torchrl_oirl.runs import family_defaults, git_commit, make_training_env
@@ -89,6 +90,11 @@ class SACExpertConfig:
                 "env's own (the paper's 0.05). Gymnasium's 1.0 makes ending the episode (torso out of its healthy "
                 "height range) cost ~100 in value: the AntGoal skill of the waypoint experts trains with it. Needs "
                 "--goals-per-episode > 1 on AntGoal (one goal: reaching it would end the episode and forgo the bonus)"})
+    healthy_upright: bool = field(default=False, metadata={
+        "help": "Ant bodies: healthy also needs the torso upright, so turning upside down ends the episode and its "
+                "bonus. On its back an Ant stays inside its healthy height range, unable to right itself, and the "
+                "AntGoal skill at 620k steps ended 16 of 40 composed Ant-Maze / Ant-Push episodes there "
+                "(results/goal_ant/); default the paper's rule (height only)"})
     ctrl_cost_weight: float | None = field(default=None, metadata={
         "help": "the weight of the control cost (weight·‖a‖²) of the envs that have one (Ant, AntGoal, HalfCheetah, ... "
                 "and their variants); default the env's own (the paper's 0.005). A weight at which a saturated action "
@@ -232,9 +238,7 @@ def check_alive_pays(env, cfg: SACExpertConfig) -> None:
     Ant-Maze episodes with the torso thrown too high, after 88 steps on average."""
     if cfg.ctrl_cost_weight is None and cfg.healthy_reward is None:
         return
-    base = env
-    while getattr(base, "base_env", None) not in (None, base):
-        base = base.base_env
+    base = innermost_env(env)
     if not getattr(base, "terminate_when_unhealthy", False) or not hasattr(base, "ctrl_cost_weight"):
         return
     dim = base.action_spec.shape[-1]
@@ -309,6 +313,8 @@ def main(argv=None) -> dict:
         env_params["healthy_reward"] = cfg.healthy_reward
     if cfg.ctrl_cost_weight is not None:
         env_params["ctrl_cost_weight"] = cfg.ctrl_cost_weight
+    if cfg.healthy_upright:  # an env without the rule refuses it, naming what it accepts
+        env_params["healthy_upright"] = True
     env = make_training_env(cfg.env, 1, num_envs=cfg.num_envs, seed=cfg.seed, **env_params)
     check_alive_pays(env, cfg)
     eval_env = make_training_env(cfg.env, 1, num_envs=min(cfg.eval_episodes, 10), **env_params)

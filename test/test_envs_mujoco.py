@@ -261,6 +261,30 @@ def test_ant_healthy_range(name, low, high):
         assert out["reward"].item() == pytest.approx(0.0 if done else 0.05, abs=0.02)
 
 
+@pytest.mark.parametrize("name", ["Ant", "AntGoal"])
+def test_ant_healthy_upright(name):
+    """``healthy_upright=True``: on its back (torso z inside the height range) the Ant is unhealthy, the episode
+    ends and the bonus is not paid; tilted up to sideways it is healthy; the default (the paper's rule) keeps
+    the upside-down Ant healthy."""
+    upright, default = (make_env(name, num_envs=1, seed=0, healthy_upright=h, healthy_reward=1.0) for h in (True, False))
+    qpos = np.tile(upright.model.qpos0, (4, 1))
+    qpos[:, 2] = 0.5
+    # unit quaternions (w, x, y, z): upright, rolled 60°, rolled 90° (sideways), rolled 180° (on its back)
+    for row, angle in enumerate((0.0, math.pi / 3, math.pi / 2, math.pi)):
+        qpos[row, 3:7] = [math.cos(angle / 2), math.sin(angle / 2), 0.0, 0.0]
+    qvel = np.zeros((4, upright.model.nv))
+    np.testing.assert_array_equal(upright.is_healthy(qpos, qvel), [True, True, True, False])
+    np.testing.assert_array_equal(default.is_healthy(qpos, qvel), [True, True, True, True])
+    for env, done in ((upright, True), (default, False)):
+        env.reset()
+        state = _hand_state(env, qpos[3], np.zeros(env.model.nv))
+        out = env.step(_restore(env, state).set("action", torch.zeros(1, 8)))["next"]
+        assert out["terminated"].item() is done
+        assert out["reward"].item() == pytest.approx(0.0 if done else 1.0, abs=0.3)
+    with pytest.raises(TypeError, match="healthy_upright must be True or False"):
+        make_env(name, healthy_upright=1)
+
+
 def test_walker_termination_heights_and_angle():
     env = make_env("Walker2d", num_envs=1, seed=0)
     qvel = np.zeros((6, env.model.nv))

@@ -65,6 +65,7 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
     assert (sac.env, sac.goals_per_episode, sac.total_frames, sac.seed) == ("AmputatedAntGoal", 1000, gt["frames"], gt["seed"])
     assert sac.healthy_reward == paper_tables.TABLES["hierarchical"]["skill_healthy_reward"] == 1.0
     assert sac.action_bound == paper_tables.TABLES["hierarchical"]["skill_action_bound"] == 0.6
+    assert sac.healthy_upright is paper_tables.TABLES["hierarchical"]["skill_healthy_upright"] is True
     assert sac.ctrl_cost_weight is None  # the env's own
     assert Path(sac.run_dir) == tmp_path  # its checkpoints/latest.pt is what --stash carries to the next machine
     goal = parse_config(GoalAntConfig, goal_argv, presets=GOAL_PRESETS, quiet=True)

@@ -189,26 +189,29 @@ def test_healthy_reward_reaches_the_env(tmp_path):
         sac.main(["--preset", "smoke", "--env", "HalfCheetah", "--healthy-reward", "1", "--run-dir", str(tmp_path)])
 
 
-def test_ctrl_cost_weight_reaches_the_env(tmp_path, monkeypatch):
-    """--ctrl-cost-weight sets the env's control cost (the training and the evaluation envs); unset, the env keeps
-    its own (the paper's 0.005)."""
+@pytest.mark.parametrize("flag,value,attr,set_to,default", [
+    ("--ctrl-cost-weight", "0.1", "ctrl_cost_weight", 0.1, 0.005),
+    ("--healthy-upright", "true", "healthy_upright", True, False)])
+def test_env_setting_reaches_the_env(tmp_path, monkeypatch, flag, value, attr, set_to, default):
+    """--ctrl-cost-weight / --healthy-upright set the env's control cost / upright rule (the training and the
+    evaluation envs); unset, the env keeps its own (the paper's)."""
     built = []
     real = sac.make_training_env
 
     def spy(*args, **kwargs):
         env = real(*args, **kwargs)
-        built.append(env.base_env.ctrl_cost_weight)
+        built.append(getattr(env.base_env, attr))
         return env
 
     monkeypatch.setattr(sac, "make_training_env", spy)
-    sac.main(["--preset", "smoke", "--env", "AntGoal", "--goals-per-episode", "1000", "--ctrl-cost-weight", "0.1",
+    sac.main(["--preset", "smoke", "--env", "AntGoal", "--goals-per-episode", "1000", flag, value,
               "--healthy-reward", "1.0", "--total-frames", "200", "--learning-starts", "100", "--eval-every", "0",
               "--final-episodes", "1", "--max-episode-steps", "20", "--run-dir", str(tmp_path / "a")])
-    assert built and set(built) == {0.1}
+    assert built and set(built) == {set_to}
     built.clear()
     sac.main(["--preset", "smoke", "--env", "AntGoal", "--total-frames", "200", "--learning-starts", "100",
               "--eval-every", "0", "--final-episodes", "1", "--max-episode-steps", "20", "--run-dir", str(tmp_path / "b")])
-    assert built and set(built) == {0.005}
+    assert built and set(built) == {default}
 
 
 @pytest.mark.parametrize("argv", [["--ctrl-cost-weight", "0.5", "--healthy-reward", "1.0"],  # 0.5 x 8 = 4 >= 1

@@ -39,6 +39,7 @@ from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 import torchrl_oirl
+from torchrl_oirl.envs.unwrap import innermost_env
 from torchrl_oirl.trainers.evaluation import episode_quotas
 
 try:  # POSIX; elsewhere concurrent cache fills fall back to "both write, the loser discards its copy"
@@ -195,9 +196,7 @@ def _body_record(env: EnvBase) -> dict[str, str]:
     """The simulated body, which the specs do not show (Ant and BigAnt have the same observation and
     action specs): the base env's class and, for MuJoCo envs, a digest of the compiled model
     (rounded to 1e-6, so recompiling the same model elsewhere gives the same digest)."""
-    base = env
-    while getattr(base, "base_env", None) not in (None, base):
-        base = base.base_env
+    base = innermost_env(env)
     record = {"class": type(base).__name__}
     model = getattr(base, "model", None)
     if model is not None and all(hasattr(model, f) for f in _BODY_FIELDS):

@@ -17,10 +17,11 @@ from torchrl_oirl.envs.lookahead import EnvLookahead
 from torchrl_oirl.envs.morphology import LowerLegDistribution
 from torchrl_oirl.envs.morphology_transforms import AmputatedAnt, BigAnt, MorphologyTransform, RandomMorphology
 from torchrl_oirl.envs.option_carry import OptionCarry, make_option_env
+from torchrl_oirl.envs.unwrap import innermost_env
 
 __all__ = ["make_env", "register_env", "registered_envs", "MorphologyTransform", "BigAnt", "AmputatedAnt",
            "RandomMorphology", "LowerLegDistribution", "make_option_env", "OptionCarry", "EnvLookahead",
-           "LearnedRewardTransform"]
+           "LearnedRewardTransform", "innermost_env"]
 
 
 def __getattr__(name: str):

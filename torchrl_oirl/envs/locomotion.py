@@ -34,6 +34,7 @@ __all__ = [
     "HalfCheetahEnv",
     "Walker2dEnv",
     "check_range",
+    "torso_up_z",
 ]
 
 #: Size of the observation shared by every Ant variant (see :class:`AntEnv`).
@@ -51,6 +52,12 @@ def gymnasium_asset(filename: str) -> str:
 def ant_spec() -> mujoco.MjSpec:
     """A fresh, editable spec of gymnasium's ant.xml."""
     return mujoco.MjSpec.from_file(gymnasium_asset("ant.xml"))
+
+
+def torso_up_z(quat):
+    """``[...]`` the world-z component of the torso's z-axis from its unit quaternion ``(w, x, y, z)`` (``[..., 4]``,
+    numpy or torch): ``1 − 2(x² + y²)``; 1 upright, below 0 upside down."""
+    return 1 - 2 * (quat[..., 1] ** 2 + quat[..., 2] ** 2)
 
 
 def check_range(name: str, value, *, lower: float | None = None) -> tuple[float, float]:
@@ -101,7 +108,9 @@ class AntEnv(_EndsWhenUnhealthy, MujocoBatchEnv):
       also paid it on the terminal step).
 
     Termination when the torso height leaves the closed ``healthy_z_range``
-    (paper: 0.2 ≤ z ≤ 1.0) or the state is not finite.
+    (paper: 0.2 ≤ z ≤ 1.0) or the state is not finite; with ``healthy_upright=True`` also when the
+    torso turns upside down (:func:`torso_up_z` below 0: on its back an Ant can stay inside the height
+    range until the time limit, unable to right itself).
 
     Observation (105 float32, the same layout for every Ant variant so that a
     policy transfers between bodies)::
@@ -129,6 +138,7 @@ class AntEnv(_EndsWhenUnhealthy, MujocoBatchEnv):
             (to change the body of a built env, append a
             :class:`~torchrl_oirl.envs.morphology_transforms.MorphologyTransform`).
         healthy_z_range: healthy torso heights (closed interval).
+        healthy_upright: healthy also needs the torso's z-axis pointing up (False: the paper's rule).
         terminate_when_unhealthy: end the episode when unhealthy.
         ctrl_cost_weight, contact_cost_weight, healthy_reward, contact_force_range:
             reward terms above.
@@ -156,6 +166,7 @@ class AntEnv(_EndsWhenUnhealthy, MujocoBatchEnv):
         device=None,
         morphology: Iterable[MorphologyEdit] | MorphologyEdit | None = None,
         healthy_z_range: tuple[float, float] = (0.2, 1.0),
+        healthy_upright: bool = False,
         terminate_when_unhealthy: bool = True,
         ctrl_cost_weight: float = 0.005,
         contact_cost_weight: float = 5e-4,
@@ -168,6 +179,9 @@ class AntEnv(_EndsWhenUnhealthy, MujocoBatchEnv):
     ) -> None:
         self.healthy_z_range = check_range("healthy_z_range", healthy_z_range, lower=0.0)
         self.contact_force_range = check_range("contact_force_range", contact_force_range)
+        if not isinstance(healthy_upright, bool):
+            raise TypeError(f"healthy_upright must be True or False, got {healthy_upright!r}.")
+        self.healthy_upright = healthy_upright
         self.terminate_when_unhealthy = bool(terminate_when_unhealthy)
         self.ctrl_cost_weight = float(ctrl_cost_weight)
         self.contact_cost_weight = float(contact_cost_weight)
@@ -260,12 +274,16 @@ class AntEnv(_EndsWhenUnhealthy, MujocoBatchEnv):
 
     def is_healthy(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         """``[num_envs]`` bool: finite state and torso z inside ``healthy_z_range`` (or the
-        row's own range, :meth:`set_healthy_z_range`)."""
+        row's own range, :meth:`set_healthy_z_range`), and with ``healthy_upright`` the torso not
+        upside down."""
         z = qpos[:, self._ant_qpos[2]]
         finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
         rows = self._row_healthy_z
         low, high = self.healthy_z_range if rows is None else (rows[:, 0], rows[:, 1])
-        return finite & (z >= low) & (z <= high)
+        healthy = finite & (z >= low) & (z <= high)
+        if self.healthy_upright:
+            healthy &= torso_up_z(qpos[:, self._ant_qpos[3:7]]) >= 0
+        return healthy
 
     def _compute_reward(self, prev_qpos, qpos, qvel, action):
         x = self._ant_qpos[0]

@@ -68,8 +68,9 @@ from torchrl.envs import EnvBase
 from torchrl_oirl.data.demos import atomic_file
 from torchrl_oirl.envs.ant_goal import GOAL_OBSERVATION_CLIP, AntGoalEnv, goal_observation_from_ant
 from torchrl_oirl.envs.ant_maze import AntMazeEnv, AntPushEnv
-from torchrl_oirl.envs.locomotion import ANT_OBS_DIM
+from torchrl_oirl.envs.locomotion import ANT_OBS_DIM, torso_up_z
 from torchrl_oirl.envs.mujoco_base import MujocoBatchEnv, _state_offset
+from torchrl_oirl.envs.unwrap import innermost_env
 from torchrl_oirl.trainers.evaluation import evaluate_policy
 
 __all__ = ["WaypointPlanner", "WaypointExpert", "pure_pursuit", "grid_route", "task_of", "maze_task", "body_prefix",
@@ -286,7 +287,7 @@ class WaypointPlanner:
     @classmethod
     def for_env(cls, env: EnvBase, **kwargs) -> "WaypointPlanner":
         """The planner of a built Ant-Maze / Ant-Push env (its task and ``maze_scaling``)."""
-        base = _base_env(env)
+        base = innermost_env(env)
         if not isinstance(base, AntMazeEnv):
             raise TypeError(f"WaypointPlanner.for_env needs an AntMazeEnv / AntPushEnv, got {type(base).__name__}.")
         task = "AntPush" if isinstance(base, AntPushEnv) else "AntMaze"
@@ -521,17 +522,11 @@ def load_waypoint_expert(path: str | Path, env: EnvBase | None = None, *,
 # ---------------------------------------------------------------- success rates
 
 
-def _base_env(env: EnvBase) -> EnvBase:
-    while getattr(env, "base_env", None) not in (None, env):
-        env = env.base_env
-    return env
-
-
 def success_fn(env: EnvBase) -> Callable[[torch.Tensor], torch.Tensor]:
     """``f(sim_state) -> bool [...]``: the env's own success at a state (``("next", "sim_state")`` of an
     episode's last step): on Ant-Maze / Ant-Push the torso is in the goal (the env's ``at_goal``, what pays
     its reward and ends its episodes), on Ant-Goal every goal of the episode was reached."""
-    base = _base_env(env)
+    base = innermost_env(env)
     if isinstance(base, AntGoalEnv):
         return base.success
     if isinstance(base, AntMazeEnv):
@@ -559,10 +554,8 @@ def _root_qpos(base: MujocoBatchEnv, sim_state: torch.Tensor) -> torch.Tensor:
 
 
 def _upside_down(base: MujocoBatchEnv, sim_state: torch.Tensor) -> torch.Tensor:
-    """bool ``[...]``: the torso has its z-axis pointing down: the world-z component of a unit quaternion
-    ``(w, x, y, z)``'s rotated z-axis is ``1 − 2(x² + y²)``."""
-    quat = _root_qpos(base, sim_state)[..., 3:7]
-    return (1 - 2 * (quat[..., 1] ** 2 + quat[..., 2] ** 2)) < 0
+    """bool ``[...]``: the torso has its z-axis pointing down (:func:`~torchrl_oirl.envs.locomotion.torso_up_z`)."""
+    return torso_up_z(_root_qpos(base, sim_state)[..., 3:7]) < 0
 
 
 def _torso_z(base: MujocoBatchEnv, sim_state: torch.Tensor) -> torch.Tensor:
@@ -581,7 +574,7 @@ def evaluate_success(env: EnvBase, policy, num_episodes: int, *, deterministic: 
     ``success_rate`` (float) and ``endings`` (how many episodes ended each way of :data:`ENDINGS`: where a
     failing expert fails).
     """
-    if not isinstance(base := _base_env(env), MujocoBatchEnv):
+    if not isinstance(base := innermost_env(env), MujocoBatchEnv):
         raise TypeError(f"evaluate_success needs one of the library's MuJoCo envs, got {type(base).__name__}.")
     judge = success_fn(env)
     res = evaluate_policy(env, policy, num_episodes, deterministic=deterministic, max_steps=max_steps,

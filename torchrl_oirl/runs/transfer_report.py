@@ -32,10 +32,15 @@ def _cell(v: dict, digits: int) -> str:
     return f"{v['mean']:.{digits}f} ± {v['std']:.{digits}f}"
 
 
+def _shows_subgoals(proximity: dict | None) -> bool:
+    """Whether a usage cell names the share of switches at the sub-goals (Ant-Maze / Ant-Push, with switches)."""
+    return bool(proximity and proximity["switches"])
+
+
 def _usage_cell(stats: dict, proximity: dict | None = None) -> str:
     shares = "/".join(f"{100 * x:.0f}" for x in stats["option_share"])
     cell = f"{shares} % · {stats['switches_per_episode']:.1f} sw"
-    if proximity and proximity["switches"]:  # Ant-Maze / Ant-Push: switches at the sub-goals, against chance
+    if _shows_subgoals(proximity):  # switches at the sub-goals, against chance
         cell += f" · {proximity['near_fraction']:.2f} at sub-goals ({proximity['uniform_fraction']:.2f} by chance)"
     return cell
 
@@ -119,7 +124,8 @@ def write_transfer_report(root: str | Path, cfg, tasks: Sequence[TransferTask], 
         rt_text = format_table(merged, rt_cols, "Reward transfer: PPO on the target with the learned reward "
                                                 "(ground-truth return)")
     usage = option_usage_table(tasks, columns)
-    at_subgoals = any("at sub-goals" in cell for cells in usage.values() for cell in cells.values())
+    at_subgoals = any(_shows_subgoals(v.get("switch_proximity")) for task in tasks for cells in task.values.values()
+                      for env, v in cells.items() if env in columns and "options" in v)
     usage_text = format_table(usage, columns, "Option usage in those episodes: % of steps per option, switches "
                                               "per episode" + (" (Ant-Maze / Ant-Push: and the share of switches "
                                                                "at the sub-goals)" if at_subgoals else "")

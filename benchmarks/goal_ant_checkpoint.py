@@ -8,6 +8,9 @@ with the waypoint planner, on Ant-Maze / Ant-Push — to read a long ``recipes/t
 Deterministic policy; ``--episodes`` independent episodes on each env (the evaluation of
 :func:`~torchrl_oirl.experts.waypoint.evaluate_success`); success on AntGoal = the one goal reached, or with
 ``--goals-per-episode n`` n goals in a row (what a waypoint expert asks of its skill: turn at each waypoint).
+
+``--flips`` adds, per task, where the composed expert turns upside down (:func:`where_flips`: a separate pass of
+one episode on each of ``--task-episodes`` envs), e.g. in the corridors at speed or while pushing the block.
 """
 from __future__ import annotations
 
@@ -17,8 +20,13 @@ from pathlib import Path
 
 import torch
 from _common import command_line, git_head, set_threads
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
-from torchrl_oirl.experts.waypoint import WaypointExpert, WaypointPlanner, body_prefix, evaluate_success
+from torchrl_oirl.envs import innermost_env
+from torchrl_oirl.envs.ant_goal import QUAT_SLICE
+from torchrl_oirl.envs.locomotion import torso_up_z
+from torchrl_oirl.experts.waypoint import (MAZE_ANT, MAZE_TORSO_XY, PUSH_BLOCK_XY, WaypointExpert, WaypointPlanner,
+                                           body_prefix, evaluate_success)
 from torchrl_oirl.modules import make_option_actor_critic
 from torchrl_oirl.runs import build_policy, make_training_env
 
@@ -35,6 +43,53 @@ class ScaledActions(WaypointExpert):
         if self.scale != 1.0:
             tensordict.set("action", tensordict.get("action") * self.scale)
         return tensordict
+
+
+#: A flip counts as "at the block" within this planar distance (m) of the block's sides.
+NEAR_BLOCK = 1.5
+
+
+@torch.no_grad()
+def where_flips(env, expert, start=None) -> dict:
+    """Run one deterministic episode on each of ``env``'s envs (from ``start``, a reset tensordict; default
+    ``env.reset()``) and, where the torso first turns upside down
+    (:func:`~torchrl_oirl.envs.locomotion.torso_up_z` below 0) before its episode ends, record the step, the torso's
+    (x, y), height and planar speed; on Ant-Push also its planar distance to the block's sides and how far the block
+    has moved. Returns ``{"episodes", "flipped", "flips": [...]}`` (and on Ant-Push ``"near_block"``: the flips
+    within :data:`NEAR_BLOCK` m of the block)."""
+    n = env.batch_size[0]
+    td = env.reset() if start is None else start
+    base = innermost_env(env)
+    push = hasattr(base, "block_xy")  # Ant-Push
+    obs0 = td["observation"]
+    if push:
+        half = torch.as_tensor(base.model.geom("block_geom").size[:2], dtype=obs0.dtype)
+    ended, flipped, flips = torch.zeros(n, dtype=torch.bool), torch.zeros(n, dtype=torch.bool), []
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for t in range(100_000):
+            td = env.step(expert(td))
+            obs = td["next", "observation"]
+            ant = obs[:, MAZE_ANT]
+            new = ~ended & ~flipped & (torso_up_z(ant[:, QUAT_SLICE]) < 0)
+            for i in new.nonzero().flatten().tolist():
+                xy = obs[i, MAZE_TORSO_XY]
+                flip = {"episode": i, "step": t + 1, "xy": [round(float(v), 2) for v in xy],
+                        "z": round(float(ant[i, 0]), 3), "speed": round(float(ant[i, 13:15].norm()), 2)}
+                if push:
+                    block = obs[i, PUSH_BLOCK_XY]
+                    gap = ((xy - block).abs() - half).clamp(min=0)
+                    flip["to_block"] = round(float(gap.norm()), 2)
+                    flip["block_moved"] = round(float((block - obs0[i, PUSH_BLOCK_XY]).norm()), 2)
+                flips.append(flip)
+            flipped |= new
+            ended |= td["next", "done"].reshape(-1)
+            if ended.all():
+                break
+            td = step_mdp(td)
+    out = {"episodes": n, "flipped": int(flipped.sum()), "flips": flips}
+    if push:
+        out["near_block"] = sum(f["to_block"] <= NEAR_BLOCK for f in flips)
+    return out
 
 
 def main(argv=None) -> dict:
@@ -55,6 +110,8 @@ def main(argv=None) -> dict:
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--task-episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=123)
+    p.add_argument("--flips", action="store_true", help="also record where the composed experts turn upside down "
+                                                         "(a separate pass, one episode per env)")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     if not 0.0 < args.action_scale <= 1.0:
@@ -87,6 +144,9 @@ def main(argv=None) -> dict:
         out["tasks"][name] = {"success_rate": r["success_rate"], "length_mean": float(r["lengths"].float().mean()),
                               "episodes": args.task_episodes, "endings": r["endings"], "lookahead": planner.lookahead,
                               "action_scale": args.action_scale}
+        if args.flips:
+            flip_env = make_training_env(name, 1, num_envs=args.task_episodes, seed=args.seed)
+            out["tasks"][name]["flips"] = where_flips(flip_env, ScaledActions(planner, actor, scale=args.action_scale))
     print(json.dumps(out, indent=1))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

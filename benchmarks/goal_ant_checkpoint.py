@@ -74,6 +74,7 @@ def where_flips(env, expert, start=None) -> dict:
             for i in new.nonzero().flatten().tolist():
                 xy = obs[i, MAZE_TORSO_XY]
                 flip = {"episode": i, "step": t + 1, "xy": [round(float(v), 2) for v in xy],
+                        # the Ant observation: [0] torso z, [13:15] the torso's (vx, vy) (AntEnv's layout)
                         "z": round(float(ant[i, 0]), 3), "speed": round(float(ant[i, 13:15].norm()), 2)}
                 if push:
                     block = obs[i, PUSH_BLOCK_XY]

@@ -9,8 +9,9 @@ Deterministic policy; ``--episodes`` independent episodes on each env (the evalu
 :func:`~torchrl_oirl.experts.waypoint.evaluate_success`); success on AntGoal = the one goal reached, or with
 ``--goals-per-episode n`` n goals in a row (what a waypoint expert asks of its skill: turn at each waypoint).
 
-``--flips`` adds, per task, where the composed expert turns upside down (:func:`where_flips`: a separate pass of
-one episode on each of ``--task-episodes`` envs), e.g. in the corridors at speed or while pushing the block.
+``--where-failures`` adds, per task, where the composed expert turns upside down and where its torso is thrown too
+high (:func:`where_failures`: a separate pass of one episode on each of ``--task-episodes`` envs), e.g. in the
+corridors at speed or while pushing the block.
 """
 from __future__ import annotations
 
@@ -45,18 +46,19 @@ class ScaledActions(WaypointExpert):
         return tensordict
 
 
-#: A flip counts as "at the block" within this planar distance (m) of the block's sides.
+#: A failure counts as "at the block" within this planar distance (m) of the block's sides.
 NEAR_BLOCK = 1.5
 
 
 @torch.no_grad()
-def where_flips(env, expert, start=None) -> dict:
+def where_failures(env, expert, start=None) -> dict:
     """Run one deterministic episode on each of ``env``'s envs (from ``start``, a reset tensordict; default
-    ``env.reset()``) and, where the torso first turns upside down
-    (:func:`~torchrl_oirl.envs.locomotion.torso_up_z` below 0) before its episode ends, record the step, the torso's
-    (x, y), height and planar speed; on Ant-Push also its planar distance to the block's sides and how far the block
-    has moved. Returns ``{"episodes", "flipped", "flips": [...]}`` (and on Ant-Push ``"near_block"``: the flips
-    within :data:`NEAR_BLOCK` m of the block)."""
+    ``env.reset()``) and record where the composed expert fails: the step at which the torso first turns upside
+    down (:func:`~torchrl_oirl.envs.locomotion.torso_up_z` below 0) before its episode ends (``"flips"``), and the
+    last step of an episode ended with the torso above the healthy range (``"too_high"``); each with the torso's
+    (x, y), height and planar speed, on Ant-Push also its planar distance to the block's sides and how far the block
+    has moved. Returns ``{"episodes", "flipped", "flips": [...], "too_high": [...]}`` (on Ant-Push also
+    ``"near_block"``: how many of each within :data:`NEAR_BLOCK` m of the block)."""
     n = env.batch_size[0]
     td = env.reset() if start is None else start
     base = innermost_env(env)
@@ -64,32 +66,37 @@ def where_flips(env, expert, start=None) -> dict:
     obs0 = td["observation"]
     if push:
         half = torch.as_tensor(base.model.geom("block_geom").size[:2], dtype=obs0.dtype)
-    ended, flipped, flips = torch.zeros(n, dtype=torch.bool), torch.zeros(n, dtype=torch.bool), []
+
+    def place(i: int, t: int, obs: torch.Tensor) -> dict:
+        xy, ant = obs[i, MAZE_TORSO_XY], obs[i, MAZE_ANT]
+        # the Ant observation: [0] torso z, [13:15] the torso's (vx, vy) (AntEnv's layout)
+        out = {"episode": i, "step": t + 1, "xy": [round(float(v), 2) for v in xy], "z": round(float(ant[0]), 3),
+               "speed": round(float(ant[13:15].norm()), 2)}
+        if push:
+            block = obs[i, PUSH_BLOCK_XY]
+            out["to_block"] = round(float(((xy - block).abs() - half).clamp(min=0).norm()), 2)
+            out["block_moved"] = round(float((block - obs0[i, PUSH_BLOCK_XY]).norm()), 2)
+        return out
+
+    ended, flipped = torch.zeros(n, dtype=torch.bool), torch.zeros(n, dtype=torch.bool)
+    flips, too_high = [], []
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for t in range(100_000):
             td = env.step(expert(td))
             obs = td["next", "observation"]
-            ant = obs[:, MAZE_ANT]
-            new = ~ended & ~flipped & (torso_up_z(ant[:, QUAT_SLICE]) < 0)
-            for i in new.nonzero().flatten().tolist():
-                xy = obs[i, MAZE_TORSO_XY]
-                flip = {"episode": i, "step": t + 1, "xy": [round(float(v), 2) for v in xy],
-                        # the Ant observation: [0] torso z, [13:15] the torso's (vx, vy) (AntEnv's layout)
-                        "z": round(float(ant[i, 0]), 3), "speed": round(float(ant[i, 13:15].norm()), 2)}
-                if push:
-                    block = obs[i, PUSH_BLOCK_XY]
-                    gap = ((xy - block).abs() - half).clamp(min=0)
-                    flip["to_block"] = round(float(gap.norm()), 2)
-                    flip["block_moved"] = round(float((block - obs0[i, PUSH_BLOCK_XY]).norm()), 2)
-                flips.append(flip)
+            new = ~ended & ~flipped & (torso_up_z(obs[:, MAZE_ANT][:, QUAT_SLICE]) < 0)
+            flips += [place(i, t, obs) for i in new.nonzero().flatten().tolist()]
             flipped |= new
-            ended |= td["next", "done"].reshape(-1)
+            done = ~ended & td["next", "done"].reshape(-1)
+            high = done & td["next", "terminated"].reshape(-1) & (obs[:, MAZE_ANT][:, 0] > base.healthy_z_range[1])
+            too_high += [place(i, t, obs) for i in high.nonzero().flatten().tolist()]
+            ended |= done
             if ended.all():
                 break
             td = step_mdp(td)
-    out = {"episodes": n, "flipped": int(flipped.sum()), "flips": flips}
+    out = {"episodes": n, "flipped": int(flipped.sum()), "flips": flips, "too_high": too_high}
     if push:
-        out["near_block"] = sum(f["to_block"] <= NEAR_BLOCK for f in flips)
+        out["near_block"] = {kind: sum(f["to_block"] <= NEAR_BLOCK for f in out[kind]) for kind in ("flips", "too_high")}
     return out
 
 
@@ -111,8 +118,9 @@ def main(argv=None) -> dict:
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--task-episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=123)
-    p.add_argument("--flips", action="store_true", help="also record where the composed experts turn upside down "
-                                                         "(a separate pass, one episode per env)")
+    p.add_argument("--where-failures", action="store_true", help=(
+        "also record where the composed experts turn upside down or throw their torso too high (a separate pass, one "
+        "episode per env)"))
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     if not 0.0 < args.action_scale <= 1.0:
@@ -145,9 +153,9 @@ def main(argv=None) -> dict:
         out["tasks"][name] = {"success_rate": r["success_rate"], "length_mean": float(r["lengths"].float().mean()),
                               "episodes": args.task_episodes, "endings": r["endings"], "lookahead": planner.lookahead,
                               "action_scale": args.action_scale}
-        if args.flips:
-            flip_env = make_training_env(name, 1, num_envs=args.task_episodes, seed=args.seed)
-            out["tasks"][name]["flips"] = where_flips(flip_env, ScaledActions(planner, actor, scale=args.action_scale))
+        if args.where_failures:
+            one_each = make_training_env(name, 1, num_envs=args.task_episodes, seed=args.seed)
+            out["tasks"][name]["failures"] = where_failures(one_each, ScaledActions(planner, actor, scale=args.action_scale))
     print(json.dumps(out, indent=1))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -30,7 +30,7 @@ healthy) pays ``success_reward`` (10: the episode ends there, and the bonus outw
 forgone by ending it, at most 0.05 / (1 − 0.99) = 5).
 
 Episode end: terminated when the goal is reached (success) or the torso is unhealthy (fall; the Ant's
-rule, ``healthy_z_range``), truncated after ``max_episode_steps`` (400). With ``goals_per_episode=n > 1``
+rule, ``healthy_z_range``, and with ``healthy_upright=True`` upside down), truncated after ``max_episode_steps`` (400). With ``goals_per_episode=n > 1``
 a reached goal is replaced by a new one drawn around the torso and the episode goes on until the
 ``n``-th is reached (so the policy also learns to turn towards a new goal while moving, which the
 waypoint experts ask of it). The number of goals reached in the episode is in the state too

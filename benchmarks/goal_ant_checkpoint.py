@@ -84,11 +84,12 @@ def where_failures(env, expert, start=None) -> dict:
         for t in range(100_000):
             td = env.step(expert(td))
             obs = td["next", "observation"]
-            new = ~ended & ~flipped & (torso_up_z(obs[:, MAZE_ANT][:, QUAT_SLICE]) < 0)
+            ant = obs[:, MAZE_ANT]
+            new = ~ended & ~flipped & (torso_up_z(ant[:, QUAT_SLICE]) < 0)
             flips += [place(i, t, obs) for i in new.nonzero().flatten().tolist()]
             flipped |= new
             done = ~ended & td["next", "done"].reshape(-1)
-            high = done & td["next", "terminated"].reshape(-1) & (obs[:, MAZE_ANT][:, 0] > base.healthy_z_range[1])
+            high = done & td["next", "terminated"].reshape(-1) & (ant[:, 0] > base.healthy_z_range[1])
             too_high += [place(i, t, obs) for i in high.nonzero().flatten().tolist()]
             ended |= done
             if ended.all():
@@ -155,7 +156,7 @@ def main(argv=None) -> dict:
                               "action_scale": args.action_scale}
         if args.where_failures:
             one_each = make_training_env(name, 1, num_envs=args.task_episodes, seed=args.seed)
-            out["tasks"][name]["failures"] = where_failures(one_each, ScaledActions(planner, actor, scale=args.action_scale))
+            out["tasks"][name]["failures"] = where_failures(one_each, expert)
     print(json.dumps(out, indent=1))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

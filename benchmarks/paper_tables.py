@@ -21,9 +21,10 @@ Tables (``../shared/paper/oirl.tex``):
   ``torchrl_oirl/experts/<task>.pt`` once its success over 100 episodes reaches 0.9 on the task; the oIRL/AIRL
   runs wait for it, the driver says so);
   ground truth: the same construction with the goal-reaching locomotion skill trained on the target body
-  (SAC on ``<body>AntGoal`` with goals replaced when reached, ``recipes/train_expert_sac.py``, 1M steps — the
-  Ant expert's skill and budget — composed with the planner by ``recipes/train_goal_ant.py --goal-policy``; one
-  run per body covering both tasks).
+  (SAC on ``<body>AntGoal`` with goals replaced when reached, ``recipes/train_expert_sac.py``: the demonstrators'
+  skill fine-tuned for 300k steps on the body, ``--init-from`` their expert run's final checkpoint — so these runs
+  wait for it — composed with the planner by ``recipes/train_goal_ant.py --goal-policy``; one run per body
+  covering both tasks).
 
 Every run trains with the recipes' own code (:func:`torchrl_oirl.runs.oirl.train_oirl`,
 :func:`torchrl_oirl.runs.transfer.ground_truth_policy`, ``recipes/train_expert_sac.py`` and
@@ -117,7 +118,10 @@ TABLES = {
     # the demonstrations come from the bundled waypoint experts (AntMaze.pt / AntPush.pt, issue 17);
     # ground truth = the same construction with the locomotion skill trained on the target body (SAC on
     # <body>AntGoal, the Ant expert's route: PPO reached goal-success 0.16-0.28 in 1-3M steps, results/goal_ant/):
-    # one run per body gives that body's cells of both tasks
+    # one run per body gives that body's cells of both tasks. It fine-tunes the demonstrators' skill (their expert
+    # run's final SAC checkpoint, train_expert_sac.py --init-from) for gt_frames on the target body: from scratch
+    # the normal Ant's skill took 1M steps (~9 h a body here); the shortened or lengthened legs keep the
+    # observation and action sizes, and a stronger reference is what ground truth is for
     "hierarchical": {"tasks": {"AntMaze": ["BigAntMaze", "AmputatedAntMaze"], "AntPush": ["BigAntPush", "AmputatedAntPush"]},
                      "seeds": (0, 1, 2), "gt_seeds": (0,), "gt_bodies": ("BigAnt", "AmputatedAnt"),
                      # the demonstrators are a run of the plan: the same construction on the normal Ant, bundled
@@ -142,7 +146,8 @@ TABLES = {
                      # height rule does not end and the bonus kept paying for. The Ant's skill switched to it at
                      # its 640k checkpoint (its configs).
                      "skill_healthy_upright": True,
-                     "frames": 1_024_000, "gt_frames": 1_000_000, "eval_episodes": 100, "metric": "success",
+                     "gt_skill_from_expert": True,
+                     "frames": 1_024_000, "gt_frames": 300_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
                      "paper": {"BigAntMaze": (0.28, 0.62, 0.55, 0.96), "AmputatedAntMaze": (0.14, 0.29, 0.31, 0.98),
@@ -172,7 +177,9 @@ def plan() -> list[dict]:
                 for body in spec.get("gt_bodies", ()):  # one locomotion policy per body, every task's cell
                     runs.append({"table": table, "method": "ground truth", "body": body, "source": body,
                                  "targets": [t for ts in spec["tasks"].values() for t in ts if t.startswith(body)],
-                                 "seed": spec["gt_seeds"][i], "frames": spec["gt_frames"]})
+                                 "seed": spec["gt_seeds"][i], "frames": spec["gt_frames"],
+                                 **({"init_from": run_key(expert_run(table))} if spec.get("gt_skill_from_expert")
+                                    else {})})
         rt = spec.get("reward_transfer")
         for seed in (rt["seeds"] if rt else ()):  # after the source runs they start from
             for source, targets in spec["tasks"].items():
@@ -218,6 +225,12 @@ def unbundled_experts(records: Path) -> set[str]:
             if path.is_file() and set(json.loads(path.read_text()).get("bundled", [])) != set(TABLES[table]["tasks"]):
                 out.add(key)
     return out
+
+
+def skills_to_fine_tune(records: Path) -> set[str]:
+    """Keys of the runs whose final SAC checkpoint an unfinished ground-truth run fine-tunes (``init_from``):
+    their checkpoints stay in the run cache after they finish."""
+    return {r["init_from"] for r in pending_runs(plan(), records, run_key) if r.get("init_from")}
 
 
 def continue_expert_runs(runs: list[dict], run_dir: Path, cache: Path) -> list[str]:
@@ -280,6 +293,13 @@ def held_back(runs: list[dict], floor: float | None = None,
                 reasons[("reward", src)] = (count, f"{run['table']}: {{n}} reward-transfer run(s) wait for {src} "
                                                    f"(its learned reward is bundled when it finishes)")
             continue
+        if run.get("init_from") and not set(TABLES[run["table"]]["tasks"]) <= set(bundled_experts()):
+            key = (run["table"], "init_from")  # a ground-truth skill fine-tunes the demonstrators' skill
+            count = reasons.get(key, (0,))[0] + 1
+            reasons[key] = (count, f"{run['table']}: {{n}} ground-truth run(s) wait for the run {run['init_from']} to "
+                                   f"bundle every task's expert ({', '.join(TABLES[run['table']]['tasks'])}): they "
+                                   f"fine-tune its skill on their bodies")
+            continue
         if run["method"] in METHODS and "expert" in TABLES[run["table"]] and run["source"] not in bundled_experts():
             key = (run["table"], run["source"], "waypoint")
             count = reasons.get(key, (0,))[0] + 1
@@ -339,7 +359,9 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     ``skill_healthy_reward``, ``skill_action_bound`` and ``skill_healthy_upright`` (resuming from
     ``where``), then ``recipes/train_goal_ant.py --goal-policy`` steers it with the waypoint planner on each of
     ``run["targets"]`` and measures the composed expert's success over ``episodes`` episodes (the experts are
-    written to ``where/composed/<env>.pt``). Returns ``{env: cell}``; the skill's own AntGoal figures are in
+    written to ``where/composed/<env>.pt``). A run with ``init_from`` (ground truth, the table's
+    ``gt_skill_from_expert``) starts its skill from that run's final SAC checkpoint under ``where``'s parent
+    (:func:`prepare_pending` puts it there). Returns ``{env: cell}``; the skill's own AntGoal figures are in
     ``where/results.json``."""
     body, tasks = run["body"], sorted({task_of(t) for t in run["targets"]})
     goal_env = f"{body_prefix(body)}AntGoal"
@@ -350,7 +372,9 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
                     "--healthy-upright", str(TABLES[run["table"]]["skill_healthy_upright"]).lower(),
                     "--total-frames", str(run["frames"]), "--seed", str(run["seed"]),
                     "--checkpoint-every", "10000", "--final-episodes", str(episodes), "--run-dir", str(where),
-                    "--export", str(skill)], check=True, cwd=ROOT)
+                    "--export", str(skill),
+                    *(["--init-from", str(where.parent / run["init_from"] / CHECKPOINT)] if run.get("init_from") else [])],
+                   check=True, cwd=ROOT)
     composed_dir = where / "composed"
     subprocess.run([sys.executable, str(ROOT / "recipes" / "train_goal_ant.py"), "--body", body,
                     "--goal-policy", str(skill), "--seed", str(run["seed"]), "--run-dir", str(composed_dir),
@@ -796,6 +820,9 @@ def prepare_pending(args, started: set[str] = frozenset(), *, quiet: bool = Fals
         expert_demonstrations(source, source, 50, 0)  # fill the demo cache before the workers share it
     for line in continue_expert_runs(pending, args.run_dir, args.run_cache):
         print(f"continuing {line}", flush=True)
+    # the skills the ground-truth runs fine-tune: their expert run's final checkpoint, from the run cache
+    restore_checkpoints([r for r in pending if r.get("init_from")], lambda r: r["init_from"], args.run_dir,
+                        args.run_cache)
     restored = restore_checkpoints(pending, run_key, args.run_dir, args.run_cache)
     if restored:
         print(f"resuming {len(restored)} run(s) from {args.run_cache}: {', '.join(restored)}", flush=True)
@@ -843,7 +870,7 @@ def main(argv=None) -> None:
         print(f"bundled {len(bundle_finished(args.records, args.run_dir, args.policies))} run(s) into {args.policies}")
         return
     if args.stash:
-        keep = unbundled_experts(args.records)
+        keep = unbundled_experts(args.records) | skills_to_fine_tune(args.records)
         stashed = stash_checkpoints(plan(), args.records, run_key, args.run_dir, args.run_cache, keep=keep.__contains__)
         print(f"stashed {len(stashed)} run(s) to resume into {args.run_cache}: {', '.join(stashed) or '-'}")
         return

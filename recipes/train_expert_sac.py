@@ -22,7 +22,8 @@ Checkpoints: ``<run_dir>/checkpoints/latest.pt`` every ``--checkpoint-every`` fr
 frame count, the learning curve, the RNG states); rerunning the same command resumes from it, and a finished run goes straight to the final
 evaluation. The replay buffer is *not* saved (1M Ant transitions are ~0.9 GB): after a resume the buffer
 refills for ``--learning-starts`` frames with the current policy (no updates meanwhile), so a resumed
-run is not bit-identical to an uninterrupted one.
+run is not bit-identical to an uninterrupted one. ``--init-from <another run>/checkpoints/latest.pt`` starts a new
+run from another run's networks instead of random ones: a skill fine-tuned on another body.
 
 Outputs: ``<run_dir>/config.json``, ``curve.csv`` (frames, deterministic eval return), the CSV scalars
 of the logger, ``results.json`` and, with ``--export``, the expert ``.pt`` + ``.json``.
@@ -117,6 +118,13 @@ class SACExpertConfig:
     logger: str = field(default="csv", metadata={"help": "csv | wandb | none"})
     run_dir: str = field(default="", metadata={"help": "run directory (default runs/expert-sac-<env>-s<seed>)"})
     export: str = field(default="", metadata={"help": "write the final policy as an expert file (.pt + .json)"})
+    init_from: str = field(default="", metadata={
+        "help": "start from the networks of this run's checkpoint (checkpoints/latest.pt of another SAC run with the "
+                "same --num-cells / --q-num-cells and the same observation and action sizes): actor, Q networks and "
+                "their targets, α — not its optimiser, frames or curve. Fine-tunes a skill on another body (the "
+                "hierarchical table's ground truth on BigAnt / AmputatedAnt starts from the normal Ant's skill); the "
+                "loaded policy, not uniform random actions, fills the replay buffer for --learning-starts frames. "
+                "Ignored when this run resumes from its own checkpoint"})
 
     def validate(self) -> None:
         positive = ("total_frames", "batch_size", "buffer_size", "num_envs", "eval_episodes", "final_episodes",
@@ -161,6 +169,9 @@ class SACExpertConfig:
         if self.action_bound is not None and not (math.isfinite(self.action_bound) and self.action_bound > 0):
             raise ValueError(f"action_bound must be a finite number > 0, got {self.action_bound}; e.g. --action-bound "
                              f"0.6, or leave it unset for the env's action box.")
+        if self.init_from and not Path(self.init_from).is_file():
+            raise ValueError(f"init_from {self.init_from!r} is not a file; pass the checkpoints/latest.pt of a finished "
+                             f"SAC run, or leave it unset to start from random weights.")
         if family_defaults(self.env).distribution == "categorical":  # an unknown env raises its own clear error
             raise ValueError(f"env {self.env!r} has a discrete action space. SAC needs a continuous action space; "
                              f"use recipes/train_expert.py (PPO).")
@@ -250,6 +261,26 @@ def check_alive_pays(env, cfg: SACExpertConfig) -> None:
             f"{base.healthy_reward / dim / 1.25:g}, or raise --healthy-reward.")
 
 
+def init_from_checkpoint(path: Path, actor: OptionActor, loss: SACLoss, cfg: SACExpertConfig) -> dict:
+    """Load the networks of another SAC run's checkpoint into ``actor`` and ``loss`` (this run's action bound
+    kept); returns what the record says about it. Refuses a checkpoint of another kind or architecture, naming
+    the difference."""
+    state = load_checkpoint(path)
+    theirs = {k: _plain(state.get("config", {}).get(k)) for k in ("num_cells", "q_num_cells")}
+    ours = {k: _plain(getattr(cfg, k)) for k in theirs}
+    if state.get("kind") != "sac-expert" or theirs != ours:
+        raise CheckpointError(f"--init-from {path} is not a SAC checkpoint of this architecture (it has {theirs}, this "
+                              f"run {ours}); pass the --num-cells / --q-num-cells it was trained with.")
+    with_config_bounds(state, actor)
+    try:
+        loss.load_state_dict(state["loss"])
+        actor.load_state_dict(state["actor"])
+    except RuntimeError as err:  # another observation or action size
+        raise CheckpointError(f"--init-from {path} (trained on {state['config']['env']}) does not fit {cfg.env}'s "
+                              f"observation and action sizes: {err}") from None
+    return {"path": str(path), "env": state["config"]["env"], "frames": state["frames"], "run_id": state["run_id"]}
+
+
 def build_sac(env, cfg: SACExpertConfig):
     """``(actor, loss, target_updater, optimizer)``: the expert's :class:`OptionActor`, TorchRL's ``SACLoss``
     (v2: twin Q networks, no V network, auto-tuned α) on it, ``SoftUpdate`` and one Adam with three
@@ -326,7 +357,7 @@ def main(argv=None) -> dict:
 
     # ---- resume
     ckpt_path = run_dir / "checkpoints" / "latest.pt"
-    frames, updates, curve, history, run_id, resumed = 0, 0, [], [], None, False
+    frames, updates, curve, history, run_id, resumed, init = 0, 0, [], [], None, False, None
     # every config the run has trained under, with the frame it took over at: a resume may change what
     # RESUME_FIELDS leaves free (e.g. goals_per_episode, a curriculum), and the record keeps both
     configs = [{"from_frames": 0, **asdict(cfg)}]
@@ -343,22 +374,28 @@ def main(argv=None) -> dict:
         optimizer.load_state_dict(state["optimizer"])
         frames, updates, run_id = state["frames"], state["updates"], state["run_id"]
         configs = list(state.get("configs", [{"from_frames": 0, **state["config"]}]))
-        if {k: v for k, v in configs[-1].items() if k != "from_frames"} != asdict(cfg):
+        # a field the checkpoint's config predates counts as its default
+        if {**asdict(SACExpertConfig()), **{k: v for k, v in configs[-1].items() if k != "from_frames"}} != asdict(cfg):
             configs.append({"from_frames": frames, **asdict(cfg)})
         curve, history = [tuple(c) for c in state["curve"]], list(state["history"])
         restore_rng_state(state["rng"])
         if state.get("env_rng") is not None and cfg.num_envs == state["config"]["num_envs"]:
             set_env_rng_state(env, state["env_rng"])
         resumed = True
+        init = state.get("init_from")
         print(f"[sac] resumed from {ckpt_path} at {frames} frames ({updates} updates); the replay buffer refills "
               f"for {cfg.learning_starts} frames with the current policy")
+    elif cfg.init_from:
+        init = init_from_checkpoint(Path(cfg.init_from), actor, loss, cfg)
+        print(f"[sac] networks from {cfg.init_from} ({init['env']}, {init['frames']} frames); the replay buffer fills "
+              f"for {cfg.learning_starts} frames with that policy")
     logger, run_id = make_logger(cfg.logger, run_dir, f"expert-sac-{cfg.env}", run_id=run_id, config=asdict(cfg))
     rewrite_csv_logs(logger, history)  # drop rows a killed run logged after its checkpoint
 
     def checkpoint() -> None:
         save_checkpoint({"format": CHECKPOINT_FORMAT, "kind": "sac-expert", "config": asdict(cfg),
                          "arch": expert_arch(cfg),  # what rebuilds the actor (benchmarks/goal_ant_checkpoint.py)
-                         "configs": configs,
+                         "configs": configs, "init_from": init,
                          "frames": frames, "updates": updates, "run_id": run_id, "curve": curve, "history": history,
                          "actor": actor.state_dict(), "loss": loss.state_dict(), "optimizer": optimizer.state_dict(),
                          "rng": capture_rng_state(), "env_rng": env_rng_state(env)}, ckpt_path)
@@ -370,7 +407,8 @@ def main(argv=None) -> dict:
     # ---- the SAC loop: act, store, learn (the env is stepped here, not by a torchrl Collector: with one
     # transition per iteration that measured 1.4 ms/step against 1.9 ms for Collector(frames_per_batch=1))
     train_start = frames + cfg.learning_starts  # the first update; before it the buffer fills
-    random_until = 0 if resumed else cfg.learning_starts  # a resumed run refills with its policy
+    # a resumed run refills with its policy, a fine-tuned one fills with the policy it starts from
+    random_until = 0 if resumed or init else cfg.learning_starts
     due = 0.0  # gradient steps owed (utd may be fractional)
     window = {"t": time.perf_counter(), "frames": frames, "returns": [], "losses": None, "n": 0}
     start_time = time.perf_counter()
@@ -448,6 +486,8 @@ def main(argv=None) -> dict:
             result[name] = getattr(cfg, name)
     if len(configs) > 1:
         result["configs"] = configs
+    if init:
+        result["init_from"] = init
     with atomic_file(run_dir / "results.json") as tmp:
         tmp.write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))

@@ -32,7 +32,9 @@ def test_hierarchical_ground_truth_is_one_locomotion_run_per_body():
     gt = [r for r in paper_tables.plan() if r["table"] == "hierarchical" and r["method"] == "ground truth"]
     assert {r["body"]: r["targets"] for r in gt} == {
         "BigAnt": ["BigAntMaze", "BigAntPush"], "AmputatedAnt": ["AmputatedAntMaze", "AmputatedAntPush"]}
-    assert paper_tables.run_key(gt[0]) == "hierarchical-ground_truth-BigAnt-s0-f1000000"
+    assert paper_tables.run_key(gt[0]) == "hierarchical-ground_truth-BigAnt-s0-f300000"
+    # each fine-tunes the demonstrators' skill: the table's expert run's
+    assert all(r["init_from"] == "hierarchical-expert-Ant-s0-f1000000" for r in gt)
 
 
 def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_body(tmp_path, monkeypatch):
@@ -56,7 +58,10 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
             (out / "results.json").write_text(json.dumps({"composed": composed}))
 
     monkeypatch.setattr(paper_tables.subprocess, "run", fake_run)
-    cells = paper_tables.composed_waypoint_run(gt, tmp_path, 3)
+    skill = tmp_path / gt["init_from"] / "checkpoints" / "latest.pt"  # where prepare_pending puts it
+    skill.parent.mkdir(parents=True)
+    skill.write_bytes(b"the Ant's skill")
+    cells = paper_tables.composed_waypoint_run(gt, tmp_path / "gt", 3)
     assert cells == {"AmputatedAntMaze": {"success": 0.0, "return_mean": 0.5, "episodes": 3},
                      "AmputatedAntPush": {"success": 0.25, "return_mean": 0.5, "episodes": 3}}
     (sac_script, *sac_argv), (goal_script, *goal_argv) = calls
@@ -67,7 +72,8 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
     assert sac.action_bound == paper_tables.TABLES["hierarchical"]["skill_action_bound"] == 0.6
     assert sac.healthy_upright is paper_tables.TABLES["hierarchical"]["skill_healthy_upright"] is True
     assert sac.ctrl_cost_weight is None  # the env's own
-    assert Path(sac.run_dir) == tmp_path  # its checkpoints/latest.pt is what --stash carries to the next machine
+    assert Path(sac.run_dir) == tmp_path / "gt"  # its checkpoints/latest.pt is what --stash carries to the next machine
+    assert Path(sac.init_from) == skill
     goal = parse_config(GoalAntConfig, goal_argv, presets=GOAL_PRESETS, quiet=True)
     assert (goal.body, goal.goal_policy, goal.composed_episodes) == ("AmputatedAnt", sac.export, 3)
     assert set(goal.evaluate_composed) == {"AntMaze", "AntPush"}
@@ -115,10 +121,13 @@ def test_hierarchical_runs_wait_for_the_plans_own_expert_run(monkeypatch):
     assert expert["targets"] == ["AntMaze", "AntPush"] and sum(r["method"] == "expert" for r in runs) == 1
     monkeypatch.setattr(paper_tables, "bundled_experts", lambda: ["AntPush"])
     ready, reasons = paper_tables.held_back(runs)
-    assert {r["method"] for r in ready} == {"expert", "ground truth", *paper_tables.METHODS}
+    assert {r["method"] for r in ready} == {"expert", *paper_tables.METHODS}
     assert all(r["source"] == "AntPush" for r in ready if r["method"] in paper_tables.METHODS)
-    assert len(reasons) == 1 and "9 run(s) on AntMaze wait" in reasons[0]
+    assert len(reasons) == 2 and "9 run(s) on AntMaze wait" in reasons[0]
     assert "hierarchical-expert-Ant-s0-f1000000" in reasons[0] and "0.9" in reasons[0]
+    # the ground truth fine-tunes the demonstrators' skill: it waits for both tasks' experts
+    assert reasons[1] == ("hierarchical: 2 ground-truth run(s) wait for the run hierarchical-expert-Ant-s0-f1000000 "
+                          "to bundle every task's expert (AntMaze, AntPush): they fine-tune its skill on their bodies")
     monkeypatch.setattr(paper_tables, "bundled_experts", lambda: ["AntMaze", "AntPush"])
     assert paper_tables.held_back(runs) == (runs, [])
 
@@ -243,8 +252,25 @@ def test_an_expert_run_below_the_floor_is_continued_by_a_longer_one(tmp_path, mo
     assert paper_tables.continue_expert_runs([run], tmp_path / "other", cache) == []  # its own cache restores it
 
     (records / f"{key}.json").write_text(json.dumps({**run, "evals": {}, "bundled": ["AntMaze", "AntPush"]}))
-    paper_tables.main(["--stash", *args])  # every expert bundled: nothing left to continue
-    assert not (cache / key).exists() and paper_tables.unbundled_experts(records) == set()
+    paper_tables.main(["--stash", *args])  # every expert bundled: nothing left to continue ...
+    assert paper_tables.unbundled_experts(records) == set()
+    # ... but the ground-truth runs fine-tune its skill: it stays cached until they have finished, and a fresh
+    # machine's driver puts it where they read it
+    gt = [r for r in paper_tables.plan() if r.get("init_from") == key]
+    assert len(gt) == 2 and paper_tables.skills_to_fine_tune(records) == {key}
+    assert (cache / key / "checkpoints" / "latest.pt").read_bytes() == b"skill at 1M"
+    monkeypatch.setattr(paper_tables, "bundled_experts", lambda: ["AntMaze", "AntPush"])
+    monkeypatch.setattr(paper_tables, "resolve_experts", lambda *a: None)
+    monkeypatch.setattr(paper_tables, "expert_demonstrations", lambda *a: None)
+    pending = paper_tables.prepare_pending(paper_tables.argparse.Namespace(
+        records=records, tables=["hierarchical"], expert_floor=None, policies=tmp_path / "policies", max_runs=0,
+        workers=1, run_dir=fresh, run_cache=cache), quiet=True)
+    assert [r for r in pending if r.get("init_from")] == gt
+    assert (fresh / key / "checkpoints" / "latest.pt").read_bytes() == b"skill at 1M"
+    for r in gt:
+        (records / f"{paper_tables.run_key(r)}.json").write_text("{}")
+    paper_tables.main(["--stash", *args])
+    assert not (cache / key).exists() and paper_tables.skills_to_fine_tune(records) == set()
 
 
 def test_runs_wait_for_an_expert_that_reaches_the_tables_floor(tmp_path, monkeypatch):

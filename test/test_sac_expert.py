@@ -280,3 +280,46 @@ def test_an_action_bound_holds_from_the_start_and_over_a_resume(tmp_path):
         td = bounded(td)
         assert td["action"].abs().max() <= 0.6 + 1e-6
         td = env.step(td)["next"]
+
+
+def test_init_from_fine_tunes_another_runs_networks_on_another_body(tmp_path, capsys):
+    """--init-from: a run on BigAntGoal starts from an AntGoal run's networks (actor, Q networks, targets, α; not
+    its frames, optimiser or curve), fills its buffer with that policy (updates from learning_starts on, no random
+    phase) and keeps this run's action bound; its record and checkpoint say where it started, a resume keeps that,
+    and a checkpoint that does not fit is refused with the reason."""
+    common = ["--preset", "smoke", "--goals-per-episode", "1000", "--learning-starts", "100", "--eval-every", "0",
+              "--final-episodes", "1", "--max-episode-steps", "20"]
+    sac.main([*common, "--env", "AntGoal", "--total-frames", "200", "--run-dir", str(tmp_path / "ant")])
+    source = tmp_path / "ant" / "checkpoints" / "latest.pt"
+    src = torch.load(source, map_location="cpu", weights_only=False)
+    run = tmp_path / "big"
+    args = [*common, "--env", "BigAntGoal", "--total-frames", "300", "--learning-starts", "1000", "--action-bound",
+            "0.6", "--init-from", str(source), "--run-dir", str(run)]
+    # learning_starts beyond the budget: no update, so the networks are the source's, bounds aside
+    capsys.readouterr()
+    first = sac.main(args)
+    phases = [line.split()[3] for line in capsys.readouterr().out.splitlines() if line.startswith("[sac] frames")]
+    assert phases == ["refill"]  # the loaded policy fills the buffer: no uniform-random phase
+    state = torch.load(run / "checkpoints" / "latest.pt", map_location="cpu", weights_only=False)
+    for name, value in src["loss"].items():
+        if not name.endswith(sac._BOUNDS):
+            torch.testing.assert_close(state["loss"][name], value, msg=name)
+    assert [k for k, v in state["actor"].items() if k.endswith("intra_option_policy.high")
+            and torch.allclose(v, torch.full((8,), 0.6))]
+    assert first["updates"] == 0 and first["frames"] == 300 and first["curve"] == []
+    assert first["init_from"] == {"path": str(source), "env": "AntGoal", "frames": 200, "run_id": src["run_id"]}
+    assert state["init_from"] == first["init_from"]
+    # updates start at learning_starts as usual
+    second = sac.main([*args[:-2], "--run-dir", str(tmp_path / "big2"), "--learning-starts", "100"])
+    assert second["updates"] == 300 - 100 + 1
+    # a resume keeps the record of where the run started
+    third = sac.main([*args, "--total-frames", "400"])
+    assert third["init_from"] == first["init_from"] and third["frames"] == 400
+    # another architecture, or not a file, is refused with the fix
+    with pytest.raises(CheckpointError, match=r"not a SAC checkpoint of this architecture.*--num-cells"):
+        sac.main([*args[:-2], "--run-dir", str(tmp_path / "c"), "--num-cells", "16", "16"])
+    with pytest.raises(CheckpointError, match=r"trained on AntGoal\) does not fit HalfCheetah"):
+        sac.main(["--preset", "smoke", "--env", "HalfCheetah", "--init-from", str(source), "--run-dir",
+                  str(tmp_path / "d")])
+    with pytest.raises(ValueError, match=r"init_from 'nope.pt' is not a file"):
+        sac.SACExpertConfig(init_from="nope.pt").validate()

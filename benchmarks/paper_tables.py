@@ -126,7 +126,7 @@ TABLES = {
                      "seeds": (0, 1, 2), "gt_seeds": (0,), "gt_bodies": ("BigAnt", "AmputatedAnt"),
                      # the demonstrators are a run of the plan: the same construction on the normal Ant, bundled
                      # as torchrl_oirl/experts/<task>.pt where its composed success reaches the floor (issue 17.1)
-                     "expert": {"body": "Ant", "seed": 0, "frames": 1_000_000, "floor": 0.9},
+                     "expert": {"body": "Ant", "seed": 0, "frames": 1_200_000, "floor": 0.9},
                      # the SAC skill's healthy bonus (gymnasium's, not the paper's 0.05): the composed experts failed
                      # by ending episodes with the torso above the Ant's healthy range (results/goal_ant/), which this
                      # makes cost ~100 in value; the Ant's skill switched to it at 380k steps (its record's configs)
@@ -146,6 +146,14 @@ TABLES = {
                      # height rule does not end and the bonus kept paying for. The Ant's skill switched to it at
                      # its 640k checkpoint (its configs).
                      "skill_healthy_upright": True,
+                     # and its torso kept 0.1 m below the top of the body's healthy range (train_expert_sac.py
+                     # --healthy-z-margin), which the composed tasks end an episode above: at 900k steps its
+                     # composed success had fallen to Ant-Maze 0.30 / Ant-Push 0.30 of 20 (0.80 / 0.75 at 830k),
+                     # 7 of 20 episodes of each ending with the torso just above 1.0 m (1.00-1.05) at speed, and
+                     # the 830k skill with its actions scaled by 0.8 after training reached 0.90 / 0.80 with 0 / 2
+                     # too high (results/goal_ant/). The Ant's skill switched to it at its 920k checkpoint
+                     # (its configs), and trains on to 1.2M for it
+                     "skill_healthy_z_margin": 0.1,
                      "gt_skill_from_expert": True,
                      "frames": 1_024_000, "gt_frames": 300_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
@@ -356,7 +364,7 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     """The waypoint expert's construction on ``run["body"]`` — the hierarchical table's demonstrators (the normal
     Ant, :func:`expert_run`) and its ground truth (each target body): SAC (``recipes/train_expert_sac.py``) trains
     the goal-reaching locomotion skill on ``<body>AntGoal`` with goals replaced when reached and the table's
-    ``skill_healthy_reward``, ``skill_action_bound`` and ``skill_healthy_upright`` (resuming from
+    ``skill_healthy_reward``, ``skill_action_bound``, ``skill_healthy_upright`` and ``skill_healthy_z_margin`` (resuming from
     ``where``), then ``recipes/train_goal_ant.py --goal-policy`` steers it with the waypoint planner on each of
     ``run["targets"]`` and measures the composed expert's success over ``episodes`` episodes (the experts are
     written to ``where/composed/<env>.pt``). A run with ``init_from`` (ground truth, the table's
@@ -370,6 +378,7 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
                     "--goals-per-episode", "1000", "--healthy-reward", str(TABLES[run["table"]]["skill_healthy_reward"]),
                     "--action-bound", str(TABLES[run["table"]]["skill_action_bound"]),
                     "--healthy-upright", str(TABLES[run["table"]]["skill_healthy_upright"]).lower(),
+                    "--healthy-z-margin", str(TABLES[run["table"]]["skill_healthy_z_margin"]),
                     "--total-frames", str(run["frames"]), "--seed", str(run["seed"]),
                     "--checkpoint-every", "10000", "--final-episodes", str(episodes), "--run-dir", str(where),
                     "--export", str(skill),

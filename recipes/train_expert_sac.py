@@ -96,6 +96,11 @@ class SACExpertConfig:
                 "bonus. On its back an Ant stays inside its healthy height range, unable to right itself, and the "
                 "AntGoal skill at 620k steps ended 16 of 40 composed Ant-Maze / Ant-Push episodes there "
                 "(results/goal_ant/); default the paper's rule (height only)"})
+    healthy_z_margin: float = field(default=0.0, metadata={
+        "help": "Ant bodies: train with the top of the body's healthy torso-height range lowered by this many metres "
+                "(the training and evaluation envs), so the skill keeps its torso that far below the height at which "
+                "the composed Ant-Maze / Ant-Push end an episode: at 680k-900k steps the AntGoal skill's most common "
+                "composed failure was its torso thrown just above 1.0 m at speed (results/goal_ant/); default 0"})
     ctrl_cost_weight: float | None = field(default=None, metadata={
         "help": "the weight of the control cost (weight·‖a‖²) of the envs that have one (Ant, AntGoal, HalfCheetah, ... "
                 "and their variants); default the env's own (the paper's 0.005). A weight at which a saturated action "
@@ -163,6 +168,9 @@ class SACExpertConfig:
                 raise ValueError(f"healthy_reward {self.healthy_reward} with one goal per episode pays the skill to "
                                  f"avoid its goal (reaching it ends the episode and the bonus); pass "
                                  f"--goals-per-episode 1000 (goals replaced when reached) or leave healthy_reward unset.")
+        if not (math.isfinite(self.healthy_z_margin) and self.healthy_z_margin >= 0):
+            raise ValueError(f"healthy_z_margin must be a finite number >= 0 (metres), got {self.healthy_z_margin}; "
+                             f"e.g. --healthy-z-margin 0.1, or 0 for the body's own range.")
         if self.ctrl_cost_weight is not None and not (math.isfinite(self.ctrl_cost_weight) and self.ctrl_cost_weight >= 0):
             raise ValueError(f"ctrl_cost_weight must be a finite number >= 0, got {self.ctrl_cost_weight}; e.g. "
                              f"--ctrl-cost-weight 0.1, or leave it unset for the env's own.")
@@ -238,6 +246,22 @@ def with_config_bounds(state: dict, actor: OptionActor) -> None:
             for suffix in _BOUNDS:
                 if name.endswith(suffix):
                     state[part][name] = ours[suffix].clone()
+
+
+def with_healthy_z_margin(env, margin: float) -> None:
+    """Lower the top of ``env``'s healthy torso-height range by ``margin`` (metres; 0 leaves it alone). Refuses an
+    env without one, and a margin that leaves no healthy height, naming the range."""
+    if not margin:
+        return
+    base = innermost_env(env)
+    if not hasattr(base, "set_healthy_z_range"):
+        raise ValueError(f"healthy_z_margin applies to the Ant bodies' envs (a healthy torso-height range); "
+                         f"{type(base).__name__} has none. Leave it at 0.")
+    low, high = base.healthy_z_range
+    if high - margin <= low:
+        raise ValueError(f"healthy_z_margin {margin:g} leaves no healthy height: the body's range is [{low:g}, "
+                         f"{high:g}]; pass less than {high - low:g}.")
+    base.set_healthy_z_range((low, high - margin))
 
 
 def check_alive_pays(env, cfg: SACExpertConfig) -> None:
@@ -346,9 +370,14 @@ def main(argv=None) -> dict:
         env_params["ctrl_cost_weight"] = cfg.ctrl_cost_weight
     if cfg.healthy_upright:  # an env without the rule refuses it, naming what it accepts
         env_params["healthy_upright"] = True
-    env = make_training_env(cfg.env, 1, num_envs=cfg.num_envs, seed=cfg.seed, **env_params)
+    def make_env(num_envs: int, **kw):
+        env = make_training_env(cfg.env, 1, num_envs=num_envs, **kw, **env_params)
+        with_healthy_z_margin(env, cfg.healthy_z_margin)
+        return env
+
+    env = make_env(cfg.num_envs, seed=cfg.seed)
     check_alive_pays(env, cfg)
-    eval_env = make_training_env(cfg.env, 1, num_envs=min(cfg.eval_episodes, 10), **env_params)
+    eval_env = make_env(min(cfg.eval_episodes, 10))
     save_config(cfg, run_dir / "config.json")  # after the checks: a refused setting leaves a resumed run's config
     seed_everything(cfg.seed)  # before the networks: their initial weights come from torch's generator
     actor, loss, updater, optimizer = build_sac(env, cfg)
@@ -470,7 +499,7 @@ def main(argv=None) -> dict:
 
     # ---- final evaluation and export
     write_curve(run_dir / "curve.csv", curve)
-    final_env = make_training_env(cfg.env, 1, num_envs=min(cfg.final_episodes, 10), **env_params)
+    final_env = make_env(min(cfg.final_episodes, 10))
     final = evaluate(cfg.final_episodes, final_env)
     result = {
         "env": cfg.env, "seed": cfg.seed, "frames": frames, "algorithm": "sac",

@@ -34,7 +34,7 @@ def test_hierarchical_ground_truth_is_one_locomotion_run_per_body():
         "BigAnt": ["BigAntMaze", "BigAntPush"], "AmputatedAnt": ["AmputatedAntMaze", "AmputatedAntPush"]}
     assert paper_tables.run_key(gt[0]) == "hierarchical-ground_truth-BigAnt-s0-f300000"
     # each fine-tunes the demonstrators' skill: the table's expert run's
-    assert all(r["init_from"] == "hierarchical-expert-Ant-s0-f1000000" for r in gt)
+    assert all(r["init_from"] == "hierarchical-expert-Ant-s0-f1200000" for r in gt)
 
 
 def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_body(tmp_path, monkeypatch):
@@ -71,6 +71,7 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
     assert sac.healthy_reward == paper_tables.TABLES["hierarchical"]["skill_healthy_reward"] == 1.0
     assert sac.action_bound == paper_tables.TABLES["hierarchical"]["skill_action_bound"] == 0.6
     assert sac.healthy_upright is paper_tables.TABLES["hierarchical"]["skill_healthy_upright"] is True
+    assert sac.healthy_z_margin == paper_tables.TABLES["hierarchical"]["skill_healthy_z_margin"] == 0.1
     assert sac.ctrl_cost_weight is None  # the env's own
     assert Path(sac.run_dir) == tmp_path / "gt"  # its checkpoints/latest.pt is what --stash carries to the next machine
     assert Path(sac.init_from) == skill
@@ -90,7 +91,7 @@ def test_report_is_partial_and_reads_records(tmp_path):
     paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
     text = out.read_text()
     assert "## hierarchical table (success on the target, direct policy transfer) — PARTIAL: 1 of 21 runs" in text
-    assert "hierarchical-expert-Ant-s0-f1000000` (SAC skill + planner on the Ant); not finished yet" in text
+    assert "hierarchical-expert-Ant-s0-f1200000` (SAC skill + planner on the Ant); not finished yet" in text
     assert "| AIRL | 0.25 (n=1) [0.28]" in text
 
 
@@ -117,16 +118,16 @@ def test_a_table_without_its_expert_says_how_to_make_it(tmp_path, monkeypatch):
 def test_hierarchical_runs_wait_for_the_plans_own_expert_run(monkeypatch):
     runs = [r for r in paper_tables.plan() if r["table"] == "hierarchical"]
     expert = paper_tables.expert_run("hierarchical")
-    assert runs[0] == expert and paper_tables.run_key(expert) == "hierarchical-expert-Ant-s0-f1000000"
+    assert runs[0] == expert and paper_tables.run_key(expert) == "hierarchical-expert-Ant-s0-f1200000"
     assert expert["targets"] == ["AntMaze", "AntPush"] and sum(r["method"] == "expert" for r in runs) == 1
     monkeypatch.setattr(paper_tables, "bundled_experts", lambda: ["AntPush"])
     ready, reasons = paper_tables.held_back(runs)
     assert {r["method"] for r in ready} == {"expert", *paper_tables.METHODS}
     assert all(r["source"] == "AntPush" for r in ready if r["method"] in paper_tables.METHODS)
     assert len(reasons) == 2 and "9 run(s) on AntMaze wait" in reasons[0]
-    assert "hierarchical-expert-Ant-s0-f1000000" in reasons[0] and "0.9" in reasons[0]
+    assert "hierarchical-expert-Ant-s0-f1200000" in reasons[0] and "0.9" in reasons[0]
     # the ground truth fine-tunes the demonstrators' skill: it waits for both tasks' experts
-    assert reasons[1] == ("hierarchical: 2 ground-truth run(s) wait for the run hierarchical-expert-Ant-s0-f1000000 "
+    assert reasons[1] == ("hierarchical: 2 ground-truth run(s) wait for the run hierarchical-expert-Ant-s0-f1200000 "
                           "to bundle every task's expert (AntMaze, AntPush): they fine-tune its skill on their bodies")
     monkeypatch.setattr(paper_tables, "bundled_experts", lambda: ["AntMaze", "AntPush"])
     assert paper_tables.held_back(runs) == (runs, [])

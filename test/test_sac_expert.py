@@ -168,6 +168,7 @@ def test_rerun_resumes_from_the_checkpoint(toy_run):
     ({"ctrl_cost_weight": float("inf")}, r"ctrl_cost_weight must be a finite number >= 0"),
     ({"action_bound": 0.0}, r"action_bound must be a finite number > 0, got 0.0; e.g. --action-bound 0.6"),
     ({"action_bound": float("nan")}, r"action_bound must be a finite number > 0"),
+    ({"healthy_z_margin": -0.1}, r"healthy_z_margin must be a finite number >= 0 \(metres\), got -0.1"),
 ])
 def test_bad_settings_name_the_field_and_the_fix(kw, message):
     cfg = sac.SACExpertConfig(**kw)
@@ -191,19 +192,21 @@ def test_healthy_reward_reaches_the_env(tmp_path):
 
 @pytest.mark.parametrize("flag,value,attr,set_to,default", [
     ("--ctrl-cost-weight", "0.1", "ctrl_cost_weight", 0.1, 0.005),
-    ("--healthy-upright", "true", "healthy_upright", True, False)])
+    ("--healthy-upright", "true", "healthy_upright", True, False),
+    ("--healthy-z-margin", "0.1", "healthy_z_range", (0.2, 0.9), (0.2, 1.0))])
 def test_env_setting_reaches_the_env(tmp_path, monkeypatch, flag, value, attr, set_to, default):
-    """--ctrl-cost-weight / --healthy-upright set the env's control cost / upright rule (the training and the
-    evaluation envs); unset, the env keeps its own (the paper's)."""
+    """--ctrl-cost-weight / --healthy-upright / --healthy-z-margin set the env's control cost / upright rule /
+    healthy heights (the training, evaluation and final evaluation envs); unset, the env keeps its own (the
+    paper's)."""
     built = []
-    real = sac.make_training_env
+    real = sac.with_healthy_z_margin
 
-    def spy(*args, **kwargs):
-        env = real(*args, **kwargs)
-        built.append(getattr(env.base_env, attr))
-        return env
+    def spy(env, margin):  # called on every env the recipe builds, after it is built
+        real(env, margin)
+        value = getattr(env.base_env, attr)
+        built.append(tuple(round(v, 6) for v in value) if isinstance(value, tuple) else value)
 
-    monkeypatch.setattr(sac, "make_training_env", spy)
+    monkeypatch.setattr(sac, "with_healthy_z_margin", spy)
     sac.main(["--preset", "smoke", "--env", "AntGoal", "--goals-per-episode", "1000", flag, value,
               "--healthy-reward", "1.0", "--total-frames", "200", "--learning-starts", "100", "--eval-every", "0",
               "--final-episodes", "1", "--max-episode-steps", "20", "--run-dir", str(tmp_path / "a")])
@@ -323,3 +326,20 @@ def test_init_from_fine_tunes_another_runs_networks_on_another_body(tmp_path, ca
                   str(tmp_path / "d")])
     with pytest.raises(ValueError, match=r"init_from 'nope.pt' is not a file"):
         sac.SACExpertConfig(init_from="nope.pt").validate()
+
+
+def test_a_healthy_z_margin_needs_a_height_range_and_room_in_it(tmp_path):
+    """--healthy-z-margin on an env without a torso-height range, or one that leaves no healthy height, is refused
+    with the reason; on BigAntGoal it lowers BigAnt's own range."""
+    from torchrl_oirl.runs import make_training_env
+
+    with pytest.raises(ValueError, match=r"healthy_z_margin 0.8 leaves no healthy height: the body's range is "
+                                         r"\[0.2, 1\]; pass less than 0.8"):
+        sac.with_healthy_z_margin(make_training_env("AntGoal", 1, num_envs=1), 0.8)
+    with pytest.raises(ValueError, match=r"healthy_z_margin applies to the Ant bodies' envs.*Leave it at 0"):
+        sac.main(["--preset", "smoke", "--env", "HalfCheetah", "--healthy-z-margin", "0.1", "--run-dir",
+                  str(tmp_path)])
+    env = make_training_env("BigAntGoal", 1, num_envs=1)
+    low, high = env.base_env.healthy_z_range
+    sac.with_healthy_z_margin(env, 0.1)
+    assert env.base_env.healthy_z_range == pytest.approx((low, high - 0.1))

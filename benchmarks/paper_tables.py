@@ -154,6 +154,12 @@ TABLES = {
                      # too high (results/goal_ant/). The Ant's skill switched to it at its 920k checkpoint
                      # (its configs), and trains on to 1.2M for it
                      "skill_healthy_z_margin": 0.1,
+                     # the skill evaluated and bundled is the best of its snapshots (every 20k steps) over its run's
+                     # last 100k steps and its final policy, by the lowest composed task success on 20 episodes per
+                     # task at other start states than the final evaluation's (train_goal_ant.py --select-from):
+                     # SAC's policy swings between nearby checkpoints — the Ant's composed Ant-Maze / Ant-Push
+                     # success was 0.80 / 0.75 at 830k steps and 0.30 / 0.30 at 900k (20 episodes each)
+                     "skill_selection": {"every": 20_000, "last": 100_000, "episodes": 20},
                      "gt_skill_from_expert": True,
                      "frames": 1_024_000, "gt_frames": 300_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
@@ -370,10 +376,13 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     written to ``where/composed/<env>.pt``). A run with ``init_from`` (ground truth, the table's
     ``gt_skill_from_expert``) starts its skill from that run's final SAC checkpoint under ``where``'s parent
     (:func:`prepare_pending` puts it there). Returns ``{env: cell}``; the skill's own AntGoal figures are in
-    ``where/results.json``."""
+    ``where/results.json``. The skill composed is the best of its snapshots over the last
+    ``skill_selection["last"]`` steps and its final policy (:func:`skill_snapshots`, ``train_goal_ant.py
+    --select-from``)."""
     body, tasks = run["body"], sorted({task_of(t) for t in run["targets"]})
     goal_env = f"{body_prefix(body)}AntGoal"
     skill = where / f"{goal_env}-sac.pt"
+    selection = TABLES[run["table"]]["skill_selection"]
     subprocess.run([sys.executable, str(ROOT / "recipes" / "train_expert_sac.py"), "--env", goal_env,
                     "--goals-per-episode", "1000", "--healthy-reward", str(TABLES[run["table"]]["skill_healthy_reward"]),
                     "--action-bound", str(TABLES[run["table"]]["skill_action_bound"]),
@@ -381,17 +390,27 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
                     "--healthy-z-margin", str(TABLES[run["table"]]["skill_healthy_z_margin"]),
                     "--total-frames", str(run["frames"]), "--seed", str(run["seed"]),
                     "--checkpoint-every", "10000", "--final-episodes", str(episodes), "--run-dir", str(where),
-                    "--export", str(skill),
+                    "--export", str(skill), "--snapshot-every", str(selection["every"]),
                     *(["--init-from", str(where.parent / run["init_from"] / CHECKPOINT)] if run.get("init_from") else [])],
                    check=True, cwd=ROOT)
+    candidates = [p for n, p in skill_snapshots(where) if run["frames"] - selection["last"] < n < run["frames"]]
     composed_dir = where / "composed"
     subprocess.run([sys.executable, str(ROOT / "recipes" / "train_goal_ant.py"), "--body", body,
                     "--goal-policy", str(skill), "--seed", str(run["seed"]), "--run-dir", str(composed_dir),
+                    *(["--select-from", *map(str, candidates), "--select-episodes", str(selection["episodes"])]
+                      if candidates else []),
                     "--progress", "false", "--evaluate-composed", *tasks, "--composed-episodes", str(episodes),
                     "--export-composed", str(composed_dir)], check=True, cwd=ROOT)
     composed = json.loads((composed_dir / "results.json").read_text())["composed"]
     return {env: {"success": composed[env]["success_rate"], "return_mean": composed[env]["return_mean"],
                   "episodes": composed[env]["episodes"]} for env in run["targets"]}
+
+
+def skill_snapshots(where: Path) -> list[tuple[int, Path]]:
+    """``(frames, path)`` of the SAC skill's snapshots under ``where/snapshots`` (``--snapshot-every``), in order.
+    Those of an earlier machine are not carried by the run cache: a resumed run chooses among the ones here."""
+    found = [(p.stem.removeprefix("frames_"), p) for p in (where / "snapshots").glob("frames_*.pt")]
+    return sorted((int(n), p) for n, p in found if n.isdigit())
 
 
 def bundle_waypoint_experts(run: dict, where: Path, evals: dict, experts: Path | None = None) -> list[str]:
@@ -520,6 +539,9 @@ def train_one(run: dict, records: Path, run_dir: Path, policies: Path = PAPER_PO
     elif "body" in run:  # the hierarchical table's expert and ground truth: SAC skill + planner
         evals = composed_waypoint_run(run, where, TABLES[run["table"]]["eval_episodes"])
         curve = []
+        selection = json.loads((where / "composed" / "results.json").read_text()).get("selection")
+        if selection:  # which snapshot of the skill was chosen, and every candidate's figures
+            extra["skill_selection"] = selection
         if run["method"] == "expert":
             extra["bundled"] = bundle_waypoint_experts(run, where, evals)
     else:
@@ -730,9 +752,16 @@ def _expert_line(table: str, spec: dict, records: list[dict]) -> str:
     rec = found[0]
     cells = ", ".join(f"{env} {e['success']:.2f}" for env, e in rec["evals"].items())
     episodes = "/".join(sorted({str(e["episodes"]) for e in rec["evals"].values()}))
+    chosen = ""
+    if rec.get("skill_selection"):  # which of the skill's snapshots, chosen on other start states
+        sel = rec["skill_selection"]
+        frames = next(c["frames"] for c in sel["candidates"] if c["goal_policy"] == sel["chosen"])
+        chosen = (f" (the skill at {frames:,} steps, the best of {len(sel['candidates'])} candidates — late "
+                  f"snapshots and the final policy — by its lowest task success over {sel['episodes']} episodes at "
+                  f"other start states)")
     return (f"Demonstrators: the composed waypoint experts of run `{key}` (SAC skill + planner on the "
-            f"{spec['expert']['body']}): success {cells} over {episodes} episodes; bundled where ≥ {floor:g}: "
-            f"{', '.join(rec.get('bundled', [])) or 'none'}.")
+            f"{spec['expert']['body']}){chosen}: success {cells} over {episodes} episodes; bundled where ≥ "
+            f"{floor:g}: {', '.join(rec.get('bundled', [])) or 'none'}.")
 
 
 def report(args) -> None:

@@ -26,7 +26,8 @@ run is not bit-identical to an uninterrupted one. ``--init-from <another run>/ch
 run from another run's networks instead of random ones: a skill fine-tuned on another body.
 
 Outputs: ``<run_dir>/config.json``, ``curve.csv`` (frames, deterministic eval return), the CSV scalars
-of the logger, ``results.json`` and, with ``--export``, the expert ``.pt`` + ``.json``.
+of the logger, ``results.json``, with ``--export`` the expert ``.pt`` + ``.json`` and with ``--snapshot-every``
+the policy every so many frames as expert files under ``snapshots/``.
 """
 from __future__ import annotations
 
@@ -118,6 +119,11 @@ class SACExpertConfig:
     final_episodes: int = field(default=100, metadata={"help": "deterministic episodes of the final evaluation"})
     log_every: int = field(default=5000, metadata={"help": "frames between logged/printed training scalars"})
     checkpoint_every: int = field(default=50_000, metadata={"help": "frames between checkpoints (one more at the end)"})
+    snapshot_every: int = field(default=0, metadata={
+        "help": "also write the policy as an expert file (.pt + .json, ~0.4 MB) every this many frames, "
+                "<run_dir>/snapshots/frames_<N>.pt, to choose among afterwards (a SAC policy's quality swings "
+                "between nearby checkpoints: the AntGoal skill's composed Ant-Maze success was 0.80 at 830k steps and "
+                "0.30 at 900k; recipes/train_goal_ant.py --select-from); 0: none"})
     seed: int = field(default=0, metadata={"help": "seed of torch, numpy and the envs"})
     threads: int = field(default=1, metadata={"help": "torch threads"})
     logger: str = field(default="csv", metadata={"help": "csv | wandb | none"})
@@ -140,7 +146,7 @@ class SACExpertConfig:
                                  f"or more.")
         if not self.utd > 0:
             raise ValueError(f"utd (gradient steps per env step) must be > 0, got {self.utd}; pass e.g. --utd 1.")
-        for name in ("learning_starts", "eval_every", "max_episode_steps", "goals_per_episode"):
+        for name in ("learning_starts", "eval_every", "max_episode_steps", "goals_per_episode", "snapshot_every"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}; pass --{name.replace('_', '-')} 0 "
                                  f"or more.")
@@ -496,6 +502,10 @@ def main(argv=None) -> dict:
 
         if frames // cfg.checkpoint_every > prev // cfg.checkpoint_every or frames >= cfg.total_frames:
             checkpoint()
+        if cfg.snapshot_every and frames // cfg.snapshot_every > prev // cfg.snapshot_every:
+            save_expert(run_dir / "snapshots" / f"frames_{frames}.pt", actor, env_name=cfg.env, arch=expert_arch(cfg),
+                        metadata={"env": cfg.env, "seed": cfg.seed, "frames": frames, "algorithm": "sac",
+                                  "run_id": run_id, "commit": git_commit()})
 
     # ---- final evaluation and export
     write_curve(run_dir / "curve.csv", curve)

@@ -43,7 +43,8 @@ The final success rate on ``AntGoal`` is always measured with one goal per episo
 
 Rerunning the same command resumes the training (``<run_dir>/checkpoints/latest.pt``, default
 ``runs/goal-<body>-s<seed>``); once it is complete it only re-evaluates. ``--goal-policy X.pt`` skips
-training and evaluates / bundles an exported locomotion policy. Outputs: ``<run_dir>/results.json``
+training and evaluates / bundles an exported locomotion policy; ``--select-from A.pt B.pt ...`` first chooses it
+among several (e.g. a SAC run's snapshots) by their composed success on other start states. Outputs: ``<run_dir>/results.json``
 (returns, success rates, command, commit), ``--export``: the locomotion policy as an expert of
 ``<body>Goal`` (``.pt`` + ``.json``, :func:`~torchrl_oirl.experts.save_expert`), ``--export-composed DIR``:
 ``DIR/<body><Task>.pt`` + ``.json`` (:func:`~torchrl_oirl.experts.waypoint.save_waypoint_expert`; command,
@@ -114,6 +115,13 @@ class GoalAntConfig:
     composed_episodes: int = field(default=100, metadata={"help": "episodes per composed-expert evaluation"})
     composed_max_steps: int = field(default=0, metadata={
         "help": "horizon of the Ant-Maze / Ant-Push episodes (0 = the env's, 500)"})
+    select_from: tuple[str, ...] = field(default=(), metadata={
+        "help": "candidate locomotion policies (exported expert files, e.g. a SAC run's snapshots/frames_<N>.pt; "
+                "--goal-policy, if given, is one too): each composed with the planner is evaluated on "
+                "--select-episodes episodes of every --evaluate-composed task, on start states of another seed than "
+                "the final evaluation's; the one whose lowest task success is highest (the latest on a tie) is "
+                "the goal policy evaluated and exported"})
+    select_episodes: int = field(default=20, metadata={"help": "episodes per task of each --select-from candidate"})
     export_composed: str = field(default="", metadata={
         "help": "directory: write each evaluated composed expert there as <body><Task>.pt + .json"})
 
@@ -132,6 +140,13 @@ class GoalAntConfig:
             raise ValueError(f"goal_distance must be two numbers 0 <= low <= high, got {self.goal_distance}")
         if any(t not in TASKS for t in self.evaluate_composed):
             raise ValueError(f"evaluate_composed must be among {list(TASKS)}, got {self.evaluate_composed}")
+        if self.select_episodes < 1:
+            raise ValueError(f"select_episodes must be >= 1, got {self.select_episodes}")
+        if self.select_from and not self.evaluate_composed:
+            raise ValueError("select_from chooses a goal policy by its composed success: give --evaluate-composed too")
+        missing = [c for c in self.select_from if not Path(c).is_file()]
+        if missing:
+            raise ValueError(f"select_from: no such file(s) {missing}; pass exported locomotion policies (.pt).")
         if self.export_composed and not self.evaluate_composed:
             raise ValueError("export_composed writes the evaluated composed experts: give --evaluate-composed too")
         if self.logger not in ("csv", "wandb", "none"):
@@ -245,15 +260,47 @@ def evaluate_composed(cfg: GoalAntConfig, actor, arch: dict, locomotion: dict) -
     return out
 
 
+SELECTION_SEED_OFFSET = 500
+"""The candidates of ``--select-from`` are compared on the composed envs seeded ``seed + 500 + EVAL_SEED_OFFSET``, the
+final evaluation's are ``seed + EVAL_SEED_OFFSET``: the chosen policy's reported success is not the one it was
+chosen on."""
+
+
+def select_goal_policy(cfg: GoalAntConfig) -> dict:
+    """Each of ``cfg.select_from`` (and ``cfg.goal_policy``) composed and evaluated on ``cfg.select_episodes``
+    episodes per task at the selection seed; returns ``{"chosen", "episodes", "seed", "candidates": [{"goal_policy",
+    "frames", "success": {env: rate}}]}``, the chosen one the best by its lowest task success (the latest listed on
+    a tie)."""
+    paths = [*cfg.select_from, *([cfg.goal_policy] if cfg.goal_policy and cfg.goal_policy not in cfg.select_from else [])]
+    trial = dataclasses.replace(cfg, composed_episodes=cfg.select_episodes, seed=cfg.seed + SELECTION_SEED_OFFSET,
+                                export_composed="")
+    candidates = []
+    for path in paths:
+        actor, arch, meta = load_locomotion(dataclasses.replace(trial, goal_policy=path))
+        rows = evaluate_composed(trial, actor, arch, meta)
+        candidates.append({"goal_policy": path, "frames": meta.get("frames"),
+                           "success": {env: row["success_rate"] for env, row in rows.items()}})
+    best = max(range(len(candidates)), key=lambda i: (min(candidates[i]["success"].values()), i))
+    print(f"selected {paths[best]} (lowest task success {min(candidates[best]['success'].values()):.2f} over "
+          f"{cfg.select_episodes} episodes per task) of {len(paths)} candidates")
+    return {"chosen": paths[best], "episodes": cfg.select_episodes, "seed": trial.seed, "candidates": candidates}
+
+
 def main(argv=None) -> dict:
     cfg = parse_config(GoalAntConfig, argv, presets=PRESETS)
     torch.set_num_threads(cfg.threads)
     run_dir = cfg.run_dir or f"runs/goal-{cfg.body}-s{cfg.seed}"
     save_config(cfg, f"{run_dir}/config.json")
+    selection = None
+    if cfg.select_from:
+        selection = select_goal_policy(cfg)
+        cfg = dataclasses.replace(cfg, goal_policy=selection["chosen"])
     if cfg.goal_policy:
         actor, arch, locomotion = load_locomotion(cfg)
         result = {"env": cfg.goal_env(), "body": cfg.body, "seed": cfg.seed, "goal_policy": cfg.goal_policy,
                   "locomotion": locomotion}
+        if selection:
+            result["selection"] = selection
     else:
         actor, arch, result = train_locomotion(cfg, run_dir)
         result.update(command=_command(), commit=git_commit())

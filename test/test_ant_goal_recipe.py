@@ -83,10 +83,50 @@ def test_other_bodies(tmp_path):
         assert expert(env.reset())["action"].shape == (1, 8)
 
 
+def test_select_from_chooses_the_policy_whose_worst_task_is_best(smoke_run, tmp_path, monkeypatch):
+    """--select-from: every candidate (and --goal-policy) is composed and evaluated at the selection seed, not the
+    final evaluation's; the best lowest-task success wins (the latest on a tie), and only it is evaluated at the
+    final seed and exported; the record lists every candidate's figures."""
+    d, _, _ = smoke_run
+    recipe = load_recipe("train_goal_ant")
+    env = make_training_env("AntGoal", 1, num_envs=1)
+    actor, _ = load_expert(d / "AntGoal.pt", env, env_name="AntGoal")
+    arch = torch.load(d / "AntGoal.pt", map_location="cpu", weights_only=True)["arch"]
+    from torchrl_oirl.experts import save_expert
+
+    paths = [save_expert(tmp_path / f"frames_{n}.pt", actor, env_name="AntGoal", arch=arch, metadata={"frames": n})
+             for n in (100, 200, 300)]
+    # success per candidate (by its frames) and task at the selection seed: the worst tasks 0.5, 0.7, 0.7, 0.6
+    table = {100: (0.9, 0.5), 200: (0.7, 0.8), 300: (0.7, 0.9), 512: (0.6, 1.0)}
+    real, seen = recipe.evaluate_composed, []
+
+    def fake(cfg, actor, arch, locomotion):
+        seen.append((locomotion.get("frames"), cfg.seed, cfg.composed_episodes, cfg.export_composed))
+        if cfg.seed != 500:  # the final evaluation: the real one
+            return real(cfg, actor, arch, locomotion)
+        return {f"{t}": {"success_rate": x} for t, x in zip(cfg.evaluate_composed, table[locomotion["frames"]])}
+
+    monkeypatch.setattr(recipe, "evaluate_composed", fake)
+    out = recipe.main(["--preset", "smoke", "--run-dir", str(tmp_path / "eval"), "--goal-policy", str(d / "AntGoal.pt"),
+                       "--select-from", *map(str, paths), "--select-episodes", "3",
+                       "--export-composed", str(tmp_path / "experts")])
+    chosen = str(paths[2])  # 200 and 300 tie at 0.7: the later
+    assert out["selection"]["chosen"] == chosen and out["goal_policy"] == chosen
+    assert out["selection"]["seed"] == 500 and out["selection"]["episodes"] == 3
+    assert [(c["frames"], c["success"]) for c in out["selection"]["candidates"]] == [
+        (n, dict(zip(("AntMaze", "AntPush"), table[n]))) for n in (100, 200, 300, 512)]
+    assert seen == [(n, 500, 3, "") for n in (100, 200, 300, 512)] + [(300, 0, 2, str(tmp_path / "experts"))]
+    assert out["locomotion"]["frames"] == 300
+    assert json.loads((tmp_path / "experts" / "AntMaze.json").read_text())["locomotion"]["frames"] == 300
+
+
 @pytest.mark.parametrize("argv,match", [(["--body", "TinyAnt"], "body"),
                                         (["--evaluate-composed", "AntFly"], "evaluate_composed"),
                                         (["--export-composed", "x"], "evaluate-composed"),
-                                        (["--goal-distance", "3", "1"], "goal_distance")])
+                                        (["--goal-distance", "3", "1"], "goal_distance"),
+                                        (["--select-from", "a.pt"], "select_from chooses a goal policy"),
+                                        (["--preset", "smoke", "--select-from", "nope.pt"],
+                                         "select_from: no such file(s) ['nope.pt']")])
 def test_bad_flags_are_usage_errors(argv, match, capsys):
     with pytest.raises(SystemExit):
         load_recipe("train_goal_ant").main(argv)

@@ -61,6 +61,10 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
     skill = tmp_path / gt["init_from"] / "checkpoints" / "latest.pt"  # where prepare_pending puts it
     skill.parent.mkdir(parents=True)
     skill.write_bytes(b"the Ant's skill")
+    snapshots = tmp_path / "gt" / "snapshots"  # what --snapshot-every leaves: the run's last 100k are candidates
+    snapshots.mkdir(parents=True)
+    for n in (180_000, 220_000, 280_000, 300_000, 40_000):
+        (snapshots / f"frames_{n}.pt").write_bytes(b"")
     cells = paper_tables.composed_waypoint_run(gt, tmp_path / "gt", 3)
     assert cells == {"AmputatedAntMaze": {"success": 0.0, "return_mean": 0.5, "episodes": 3},
                      "AmputatedAntPush": {"success": 0.25, "return_mean": 0.5, "episodes": 3}}
@@ -78,6 +82,9 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
     goal = parse_config(GoalAntConfig, goal_argv, presets=GOAL_PRESETS, quiet=True)
     assert (goal.body, goal.goal_policy, goal.composed_episodes) == ("AmputatedAnt", sac.export, 3)
     assert set(goal.evaluate_composed) == {"AntMaze", "AntPush"}
+    assert sac.snapshot_every == paper_tables.TABLES["hierarchical"]["skill_selection"]["every"]
+    assert goal.select_from == tuple(str(snapshots / f"frames_{n}.pt") for n in (220_000, 280_000))  # + the final
+    assert goal.select_episodes == 20
 
 
 def test_report_is_partial_and_reads_records(tmp_path):
@@ -149,17 +156,24 @@ def test_expert_run_bundles_only_the_experts_that_reach_the_floor(tmp_path, monk
                 (out / f"{env}.pt").write_bytes(env.encode())
                 (out / f"{env}.json").write_text(json.dumps({"success_rate": x}))
             composed = {env: {"success_rate": x, "return_mean": x, "episodes": 100} for env, x in success.items()}
-            (Path(cmd[cmd.index("--run-dir") + 1]) / "results.json").write_text(json.dumps({"composed": composed}))
+            (Path(cmd[cmd.index("--run-dir") + 1]) / "results.json").write_text(json.dumps(
+                {"composed": composed, "selection": selection}))
 
+    selection = {"chosen": "b.pt", "episodes": 20, "seed": 500, "candidates": [
+        {"goal_policy": "a.pt", "frames": 1_120_000, "success": {}}, {"goal_policy": "b.pt", "frames": 1_160_000,
+                                                                      "success": {}}]}
     monkeypatch.setattr(paper_tables.subprocess, "run", fake_run)
     run = paper_tables.expert_run("hierarchical")
     record = paper_tables.train_one(run, records, tmp_path / "runs")
+    assert record["skill_selection"] == selection  # which snapshot of the skill, and every candidate's figures
     assert record["bundled"] == ["AntMaze"] and record["evals"]["AntPush"]["success"] == 0.55
     assert sorted(p.name for p in experts.iterdir()) == ["AntMaze.json", "AntMaze.pt"]
     assert (experts / "AntMaze.pt").read_bytes() == b"AntMaze"
     out = tmp_path / "RESULTS.md"
     paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
-    assert ("success AntMaze 0.93, AntPush 0.55 over 100 episodes; bundled where ≥ 0.9: AntMaze"
+    assert ("(the skill at 1,160,000 steps, the best of 2 candidates — late snapshots and the final policy — by its "
+            "lowest task success over 20 episodes at other start states): success AntMaze 0.93, AntPush 0.55 over "
+            "100 episodes; bundled where ≥ 0.9: AntMaze"
             in out.read_text())
 
 

@@ -343,3 +343,24 @@ def test_a_healthy_z_margin_needs_a_height_range_and_room_in_it(tmp_path):
     low, high = env.base_env.healthy_z_range
     sac.with_healthy_z_margin(env, 0.1)
     assert env.base_env.healthy_z_range == pytest.approx((low, high - 0.1))
+
+
+def test_snapshots_are_loadable_experts_of_the_policy_at_their_frames(tmp_path):
+    """--snapshot-every N: the policy every N frames as an expert file under snapshots/ (frames in its metadata),
+    the last one the very policy the run exports."""
+    from torchrl_oirl.experts.store import load_expert
+    from torchrl_oirl.runs import make_training_env
+
+    run = tmp_path / "run"
+    sac.main(["--preset", "smoke", "--env", "AntGoal", "--goals-per-episode", "1000", "--learning-starts", "100",
+              "--eval-every", "0", "--final-episodes", "1", "--max-episode-steps", "20", "--total-frames", "300",
+              "--snapshot-every", "100", "--run-dir", str(run), "--export", str(tmp_path / "final.pt")])
+    assert sorted(p.name for p in (run / "snapshots").glob("*.pt")) == [f"frames_{n}.pt" for n in (100, 200, 300)]
+    env = make_training_env("AntGoal", 1, num_envs=2, seed=0)
+    first, meta = load_expert(run / "snapshots" / "frames_100.pt", env)
+    last, _ = load_expert(run / "snapshots" / "frames_300.pt", env)
+    final, _ = load_expert(tmp_path / "final.pt", env)
+    assert meta["frames"] == 100 and meta["env"] == "AntGoal" and meta["algorithm"] == "sac"
+    for name, value in final.state_dict().items():
+        torch.testing.assert_close(last.state_dict()[name], value)
+    assert any(not torch.equal(first.state_dict()[k], v) for k, v in final.state_dict().items())

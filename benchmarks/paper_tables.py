@@ -756,7 +756,8 @@ def _expert_line(table: str, spec: dict, records: list[dict]) -> str:
     if rec.get("skill_selection"):  # which of the skill's snapshots, chosen on other start states
         sel = rec["skill_selection"]
         frames = next(c["frames"] for c in sel["candidates"] if c["goal_policy"] == sel["chosen"])
-        chosen = (f" (the skill at {frames:,} steps, the best of {len(sel['candidates'])} candidates — late "
+        at = f"{frames:,} steps" if isinstance(frames, int) else "its final steps"
+        chosen = (f" (the skill at {at}, the best of {len(sel['candidates'])} candidates — late "
                   f"snapshots and the final policy — by its lowest task success over {sel['episodes']} episodes at "
                   f"other start states)")
     return (f"Demonstrators: the composed waypoint experts of run `{key}` (SAC skill + planner on the "

@@ -183,9 +183,6 @@ class SACExpertConfig:
         if self.action_bound is not None and not (math.isfinite(self.action_bound) and self.action_bound > 0):
             raise ValueError(f"action_bound must be a finite number > 0, got {self.action_bound}; e.g. --action-bound "
                              f"0.6, or leave it unset for the env's action box.")
-        if self.init_from and not Path(self.init_from).is_file():
-            raise ValueError(f"init_from {self.init_from!r} is not a file; pass the checkpoints/latest.pt of a finished "
-                             f"SAC run, or leave it unset to start from random weights.")
         if family_defaults(self.env).distribution == "categorical":  # an unknown env raises its own clear error
             raise ValueError(f"env {self.env!r} has a discrete action space. SAC needs a continuous action space; "
                              f"use recipes/train_expert.py (PPO).")
@@ -294,7 +291,10 @@ def check_alive_pays(env, cfg: SACExpertConfig) -> None:
 def init_from_checkpoint(path: Path, actor: OptionActor, loss: SACLoss, cfg: SACExpertConfig) -> dict:
     """Load the networks of another SAC run's checkpoint into ``actor`` and ``loss`` (this run's action bound
     kept); returns what the record says about it. Refuses a checkpoint of another kind or architecture, naming
-    the difference."""
+    the difference (read only when a run starts: a resumed one has its own checkpoint)."""
+    if not path.is_file():
+        raise CheckpointError(f"--init-from {str(path)!r} is not a file; pass the checkpoints/latest.pt of a SAC run, "
+                              f"or leave it unset to start from random weights.")
     state = load_checkpoint(path)
     theirs = {k: _plain(state.get("config", {}).get(k)) for k in ("num_cells", "q_num_cells")}
     ours = {k: _plain(getattr(cfg, k)) for k in theirs}
@@ -376,6 +376,7 @@ def main(argv=None) -> dict:
         env_params["ctrl_cost_weight"] = cfg.ctrl_cost_weight
     if cfg.healthy_upright:  # an env without the rule refuses it, naming what it accepts
         env_params["healthy_upright"] = True
+
     def make_env(num_envs: int, **kw):
         env = make_training_env(cfg.env, 1, num_envs=num_envs, **kw, **env_params)
         with_healthy_z_margin(env, cfg.healthy_z_margin)

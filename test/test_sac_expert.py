@@ -324,8 +324,11 @@ def test_init_from_fine_tunes_another_runs_networks_on_another_body(tmp_path, ca
     with pytest.raises(CheckpointError, match=r"trained on AntGoal\) does not fit HalfCheetah"):
         sac.main(["--preset", "smoke", "--env", "HalfCheetah", "--init-from", str(source), "--run-dir",
                   str(tmp_path / "d")])
-    with pytest.raises(ValueError, match=r"init_from 'nope.pt' is not a file"):
-        sac.SACExpertConfig(init_from="nope.pt").validate()
+    with pytest.raises(CheckpointError, match=r"--init-from 'nope.pt' is not a file"):
+        sac.main([*args[:-4], "--init-from", "nope.pt", "--run-dir", str(tmp_path / "e")])
+    # ... but a resumed run reads its own checkpoint, not the one it started from
+    third_again = sac.main([*args[:-4], "--init-from", "nope.pt", "--run-dir", str(run), "--total-frames", "400"])
+    assert third_again["init_from"] == first["init_from"]
 
 
 def test_a_healthy_z_margin_needs_a_height_range_and_room_in_it(tmp_path):

@@ -104,7 +104,8 @@ def where_failures(env, expert, start=None) -> dict:
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("checkpoint", type=Path, help="a checkpoint of recipes/train_goal_ant.py (PPO) or of "
-                                                 "recipes/train_expert_sac.py --env AntGoal")
+                                                 "recipes/train_expert_sac.py --env AntGoal, or an expert file of the "
+                                                 "latter (--export, --snapshot-every)")
     p.add_argument("--body", default="Ant")
     p.add_argument("--healthy-reward", type=float, default=0.05, help="the run's AntGoal healthy reward")
     p.add_argument("--tasks", nargs="*", default=["AntMaze"], help="composed tasks to evaluate (AntMaze, AntPush)")
@@ -131,7 +132,9 @@ def main(argv=None) -> dict:
     goal_env = f"{body_prefix(args.body)}AntGoal"
     env = make_training_env(goal_env, 1, num_envs=10, seed=args.seed, goals_per_episode=args.goals_per_episode,
                             healthy_reward=args.healthy_reward)
-    if state.get("kind") == "sac-expert":  # recipes/train_expert_sac.py --env AntGoal: the arch it stored
+    expert_file = "metadata" in state and "arch" in state  # train_expert_sac.py --export / --snapshot-every
+    frames = state["metadata"].get("frames") if expert_file else state["frames"]
+    if state.get("kind") == "sac-expert" or expert_file:  # recipes/train_expert_sac.py --env AntGoal: the arch it stored
         if "arch" not in state:
             raise SystemExit(f"{args.checkpoint} predates train_expert_sac.py's stored architecture ('arch'); "
                              "resume the run once (the same command) so that its next checkpoint has it.")
@@ -141,7 +144,7 @@ def main(argv=None) -> dict:
     actor.load_state_dict(state["actor"])
     actor.eval()
     res = evaluate_success(env, actor, args.episodes, deterministic=True)
-    out = {"checkpoint": str(args.checkpoint), "frames": state["frames"], "env": goal_env,
+    out = {"checkpoint": str(args.checkpoint), "frames": frames, "env": goal_env,
            "goals_per_episode": args.goals_per_episode,
            "success_rate": res["success_rate"], "length_mean": float(res["lengths"].float().mean()),
            "endings": res["endings"], "episodes": args.episodes, "tasks": {}, "commit": git_head(), "command": command_line()}

@@ -62,7 +62,10 @@ def test_checkpoint_measured_with_failures(tmp_path):
     run_dir = tmp_path / "sac"
     sac.main(["--preset", "smoke", "--env", "AntGoal", "--goals-per-episode", "1000", "--healthy-reward", "1.0",
               "--total-frames", "200", "--learning-starts", "100", "--eval-every", "0", "--final-episodes", "1",
-              "--max-episode-steps", "20", "--run-dir", str(run_dir)])
+              "--max-episode-steps", "20", "--snapshot-every", "200", "--run-dir", str(run_dir)])
+    # a snapshot (an expert file of the same policy) measures like the checkpoint
+    snap = goal_ant_checkpoint.main([str(run_dir / "snapshots" / "frames_200.pt"), "--healthy-reward", "1.0",
+                                     "--episodes", "2", "--task-episodes", "2", "--tasks", "AntPush"])
     out_path = tmp_path / "m.json"
     out = goal_ant_checkpoint.main([str(run_dir / "checkpoints" / "latest.pt"), "--healthy-reward", "1.0",
                                     "--episodes", "2", "--task-episodes", "2", "--tasks", "AntPush", "--where-failures",
@@ -74,3 +77,6 @@ def test_checkpoint_measured_with_failures(tmp_path):
     assert failures["episodes"] == 2 and failures["flipped"] == len(failures["flips"])
     assert set(failures["near_block"]) == {"flips", "too_high"}
     assert all(r["z"] > 1.0 for r in failures["too_high"])  # the Ant's healthy range ends at 1.0 m
+    assert snap["frames"] == out["frames"] == 200
+    assert (snap["success_rate"], snap["tasks"]["AntPush"]["endings"]) == (
+        out["success_rate"], out["tasks"]["AntPush"]["endings"])

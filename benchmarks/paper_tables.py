@@ -691,6 +691,15 @@ def _subgoal_note(cell: dict) -> str:
             f"of the steps are)")
 
 
+def _usage_lines(rows: list[dict]) -> list[str]:
+    """Each oIRL run's option usage on every env it was evaluated on (issue 14.5), as a list; none: no lines."""
+    usage = [f"- {r['method']} seed {r['seed']} on {env}: shares "
+             f"{'/'.join(f'{100 * x:.0f}' for x in e['options']['option_share'])} %, "
+             f"{e['options']['switches_per_episode']:.1f} switches per episode" + _subgoal_note(e)
+             for r in rows for env, e in r["evals"].items() if e.get("options")]
+    return ["Option usage (deterministic evaluation episodes):", "", *usage, ""] if usage else []
+
+
 def _option_paths_lines(table: str, rows: list[dict], args) -> list[str]:
     """The option along the torso's path (Ant-Maze / Ant-Push), the lowest seed of each K > 1 method on each env,
     drawn to ``<records>/../<table>_option_paths.png`` with the sub-goals; no lines when no record has paths."""
@@ -716,7 +725,7 @@ def _figure_section(table: str, spec: dict, records: list[dict], args, finished:
     """The locomotion figure: per env, each method's evaluation return against steps (mean ± std over seeds)
     with the expert's level, drawn to ``<records>/../<table>.png``; and the final returns as a table."""
     state = "complete" if finished == planned else f"PARTIAL: {finished} of {planned} runs"
-    panels, refs, finals, per_seed = {}, {}, [], []
+    panels, refs, finals, per_seed, own = {}, {}, [], [], []
     for env, source_table in spec["figure"].items():
         rows = [r for r in records if r["table"] == source_table and r["source"] == env and r["method"] in METHODS
                 and not is_reward_transfer(r)]
@@ -728,6 +737,7 @@ def _figure_section(table: str, spec: dict, records: list[dict], args, finished:
             for m in METHODS) + (f" | {level:.1f} |" if level is not None else " | – |"))
         per_seed += [[table, r["method"], env, r["seed"], "deterministic policy", r["evals"][env]["return_mean"]]
                      for r in rows]
+        own += [r for r in rows if source_table == table]  # Ant's usage is in its own table's section
     png = args.records.parent / f"{table}.png"
     plot_curve_panels(png, panels, "return (deterministic evaluation)",
                       f"Imitation return per iteration, mean ± std over seeds — {state}", refs)
@@ -739,7 +749,8 @@ def _figure_section(table: str, spec: dict, records: list[dict], args, finished:
             f"deterministic episodes); Ant: the gait table's source runs. ![{table}]({rel.as_posix()})", "",
             "Final return on the training env (deterministic policy; the bundled expert's final evaluation "
             "beside it):", "",
-            "| env | " + " | ".join(METHODS) + " | expert |", "|---|" + "---|" * (len(METHODS) + 1), *finals, ""]
+            "| env | " + " | ".join(METHODS) + " | expert |", "|---|" + "---|" * (len(METHODS) + 1), *finals, "",
+            *_usage_lines(own)]
 
 
 def _expert_line(table: str, spec: dict, records: list[dict]) -> str:
@@ -806,12 +817,7 @@ def report(args) -> None:
         if spec.get("reward_transfer"):
             lines += _reward_transfer_lines([r for r in records if r["table"] == table and is_reward_transfer(r)],
                                             rows, spec, targets, per_seed)
-        usage = [f"- {r['method']} seed {r['seed']} on {env}: shares "
-                 f"{'/'.join(f'{100 * x:.0f}' for x in e['options']['option_share'])} %, "
-                 f"{e['options']['switches_per_episode']:.1f} switches per episode" + _subgoal_note(e)
-                 for r in rows for env, e in r["evals"].items() if e.get("options")]
-        if usage:
-            lines += ["Option usage (deterministic evaluation episodes):", "", *usage, ""]
+        lines += _usage_lines(rows)
         lines += _option_paths_lines(table, rows, args)
         lines += _source_curves_lines(table, spec, rows, args)
         csv_path = args.records.parent / f"{table}_per_seed.csv"

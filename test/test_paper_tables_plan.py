@@ -210,7 +210,8 @@ def test_locomotion_figure_draws_each_methods_curve_with_the_experts_level(tmp_p
     runs = [r for r in paper_tables.plan() if r["table"] == "locomotion" and r["source"] == "HalfCheetah"
             and r["method"] == "oIRL-2"][:2]
     for i, run in enumerate(runs):
-        record = {**run, "evals": {"HalfCheetah": {"return_mean": 100.0 * (i + 1)}},
+        options = {"option_share": [0.25, 0.75], "switches_per_episode": 2.0 + i}
+        record = {**run, "evals": {"HalfCheetah": {"return_mean": 100.0 * (i + 1), "options": options}},
                   "curve_eval_return": [[20480, 10.0 * i], [40960, 50.0 + i]]}
         (records / f"{paper_tables.run_key(run)}.json").write_text(json.dumps(record))
     out = tmp_path / "RESULTS.md"
@@ -220,6 +221,7 @@ def test_locomotion_figure_draws_each_methods_curve_with_the_experts_level(tmp_p
     expert = json.loads((Path(paper_tables.ROOT) / "torchrl_oirl/experts/HalfCheetah.json").read_text())
     assert f"| HalfCheetah | – (n=0) | 150.00 ± 50.00 (n=2) | – (n=0) | {expert['final_return_mean']:.1f} |" in text
     assert (tmp_path / "locomotion.png").stat().st_size > 0
+    assert "- oIRL-2 seed 1 on HalfCheetah: shares 25/75 %, 3.0 switches per episode" in text  # issue 14.5
     assert "oIRL-2,HalfCheetah,0,deterministic policy,100.0" in (tmp_path / "locomotion_per_seed.csv").read_text()
 
 

@@ -261,9 +261,9 @@ def evaluate_composed(cfg: GoalAntConfig, actor, arch: dict, locomotion: dict) -
 
 
 SELECTION_SEED_OFFSET = 500
-"""The candidates of ``--select-from`` are compared on the composed envs seeded ``seed + 500 + EVAL_SEED_OFFSET``, the
-final evaluation's are ``seed + EVAL_SEED_OFFSET``: the chosen policy's reported success is not the one it was
-chosen on."""
+"""The candidates of ``--select-from`` are compared on composed envs seeded ``seed + SELECTION_SEED_OFFSET +
+EVAL_SEED_OFFSET``, the final evaluation's are seeded ``seed + EVAL_SEED_OFFSET``: the chosen policy's reported
+success is not measured on the start states it was chosen on."""
 
 
 def select_goal_policy(cfg: GoalAntConfig) -> dict:

@@ -393,7 +393,7 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
                     "--export", str(skill), "--snapshot-every", str(selection["every"]),
                     *(["--init-from", str(where.parent / run["init_from"] / CHECKPOINT)] if run.get("init_from") else [])],
                    check=True, cwd=ROOT)
-    candidates = [p for n, p in skill_snapshots(where) if run["frames"] - selection["last"] < n < run["frames"]]
+    candidates = [p for n, p in skill_snapshots(where) if in_selection_window(run, n)]
     composed_dir = where / "composed"
     subprocess.run([sys.executable, str(ROOT / "recipes" / "train_goal_ant.py"), "--body", body,
                     "--goal-policy", str(skill), "--seed", str(run["seed"]), "--run-dir", str(composed_dir),
@@ -407,10 +407,36 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
 
 
 def skill_snapshots(where: Path) -> list[tuple[int, Path]]:
-    """``(frames, path)`` of the SAC skill's snapshots under ``where/snapshots`` (``--snapshot-every``), in order.
-    Those of an earlier machine are not carried by the run cache: a resumed run chooses among the ones here."""
+    """``(frames, path)`` of the SAC skill's snapshots under ``where/snapshots`` (``--snapshot-every``), in order."""
     found = [(p.stem.removeprefix("frames_"), p) for p in (where / "snapshots").glob("frames_*.pt")]
     return sorted((int(n), p) for n, p in found if n.isdigit())
+
+
+def in_selection_window(run: dict, frames: int) -> bool:
+    """Whether a snapshot at ``frames`` of the SAC skill ``run`` is a candidate of its selection (the table's
+    ``skill_selection["last"]`` steps before its budget; the final policy is the last candidate)."""
+    return run["frames"] - TABLES[run["table"]]["skill_selection"]["last"] < frames < run["frames"]
+
+
+def carry_skill_snapshots(runs: list[dict], src_dir: Path, dst_dir: Path) -> list[str]:
+    """Copy the selection-window snapshots (``.pt`` + ``.json``) of each SAC skill run among ``runs`` from
+    ``src_dir/<run>/snapshots`` to ``dst_dir/<run>/snapshots`` where missing: ``--stash`` carries them into the run
+    cache beside the run's checkpoint (~0.4 MB each, 5 a run), the driver back into a fresh machine's run
+    directory, so that its selection has every candidate. Returns the files copied."""
+    copied = []
+    for run in runs:
+        if "body" not in run:
+            continue
+        for frames, path in skill_snapshots(src_dir / run_key(run)):
+            if not in_selection_window(run, frames):
+                continue
+            for file in (path, path.with_suffix(".json")):
+                dst = dst_dir / run_key(run) / "snapshots" / file.name
+                if file.is_file() and not dst.is_file():
+                    dst.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(file, dst)
+                    copied.append(str(dst))
+    return copied
 
 
 def bundle_waypoint_experts(run: dict, where: Path, evals: dict, experts: Path | None = None) -> list[str]:
@@ -868,6 +894,7 @@ def prepare_pending(args, started: set[str] = frozenset(), *, quiet: bool = Fals
     # the skills the ground-truth runs fine-tune: their expert run's final checkpoint, from the run cache
     restore_checkpoints([r for r in pending if r.get("init_from")], lambda r: r["init_from"], args.run_dir,
                         args.run_cache)
+    carry_skill_snapshots(pending, args.run_cache, args.run_dir)
     restored = restore_checkpoints(pending, run_key, args.run_dir, args.run_cache)
     if restored:
         print(f"resuming {len(restored)} run(s) from {args.run_cache}: {', '.join(restored)}", flush=True)
@@ -917,6 +944,14 @@ def main(argv=None) -> None:
     if args.stash:
         keep = unbundled_experts(args.records) | skills_to_fine_tune(args.records)
         stashed = stash_checkpoints(plan(), args.records, run_key, args.run_dir, args.run_cache, keep=keep.__contains__)
+        pending = pending_runs(plan(), args.records, run_key)
+        carry_skill_snapshots(pending, args.run_dir, args.run_cache)
+        for run in plan():  # a finished run's snapshots leave the cache with its checkpoint
+            if run not in pending and (args.run_cache / run_key(run) / "snapshots").is_dir():
+                shutil.rmtree(args.run_cache / run_key(run) / "snapshots")
+                for d in (args.run_cache / run_key(run) / "checkpoints", args.run_cache / run_key(run)):
+                    if d.is_dir() and not any(d.iterdir()):
+                        d.rmdir()
         print(f"stashed {len(stashed)} run(s) to resume into {args.run_cache}: {', '.join(stashed) or '-'}")
         return
     if not args.report:

@@ -455,3 +455,35 @@ def test_reward_transfer_has_a_ground_truth_control_at_the_same_horizon(tmp_path
     ckpt.parent.mkdir(parents=True)
     ckpt.write_bytes(b"x")  # a finished run directory: still not one to bundle
     assert paper_tables.bundle_finished(records, tmp_path / "runs", tmp_path / "policies") == []
+
+
+def test_a_skill_runs_selection_snapshots_move_through_the_run_cache(tmp_path):
+    """--stash carries the snapshots of an unfinished SAC skill run that its selection will choose among (the
+    window before its budget, not earlier ones) into the run cache; a fresh machine's driver puts them back beside
+    its checkpoint; once the run has finished they leave the cache."""
+    records, run_dir, cache, fresh = (tmp_path / d for d in ("records", "runs", "cache", "fresh"))
+    records.mkdir()
+    run = paper_tables.expert_run("hierarchical")
+    key, budget = paper_tables.run_key(run), run["frames"]
+    last = paper_tables.TABLES["hierarchical"]["skill_selection"]["last"]
+    (run_dir / key / "checkpoints").mkdir(parents=True)
+    (run_dir / key / "checkpoints" / "latest.pt").write_bytes(b"skill")
+    (run_dir / key / "snapshots").mkdir()
+    early, in_window = budget - last - 20_000, (budget - last + 20_000, budget - 20_000)
+    for n in (early, *in_window):
+        for suffix in (".pt", ".json"):
+            (run_dir / key / "snapshots" / f"frames_{n}{suffix}").write_text(f"{n}{suffix}")
+    args = ["--records", str(records), "--run-dir", str(run_dir), "--run-cache", str(cache)]
+    paper_tables.main(["--stash", *args])
+    assert sorted(p.name for p in (cache / key / "snapshots").iterdir()) == sorted(
+        f"frames_{n}{s}" for n in in_window for s in (".pt", ".json"))
+    pending = paper_tables.prepare_pending(paper_tables.argparse.Namespace(
+        records=records, tables=["hierarchical"], expert_floor=None, policies=tmp_path / "policies", max_runs=0,
+        workers=1, run_dir=fresh, run_cache=cache), quiet=True)
+    assert run in pending
+    assert [n for n, _ in paper_tables.skill_snapshots(fresh / key)] == list(in_window)
+    assert (fresh / key / "snapshots" / f"frames_{in_window[0]}.json").read_text() == f"{in_window[0]}.json"
+    (records / f"{key}.json").write_text(json.dumps({**run, "evals": {}, "bundled": []}))  # finished
+    paper_tables.main(["--stash", *args])
+    assert not (cache / key / "snapshots").exists()
+    assert (cache / key / "checkpoints" / "latest.pt").is_file()  # below the floor: kept for a longer run

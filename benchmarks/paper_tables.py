@@ -946,7 +946,7 @@ def main(argv=None) -> None:
         stashed = stash_checkpoints(plan(), args.records, run_key, args.run_dir, args.run_cache, keep=keep.__contains__)
         pending = pending_runs(plan(), args.records, run_key)
         carry_skill_snapshots(pending, args.run_dir, args.run_cache)
-        for run in plan():  # a finished run's snapshots leave the cache with its checkpoint
+        for run in plan():  # a finished run's snapshots leave the cache: its selection is done
             if run not in pending and (args.run_cache / run_key(run) / "snapshots").is_dir():
                 shutil.rmtree(args.run_cache / run_key(run) / "snapshots")
                 for d in (args.run_cache / run_key(run) / "checkpoints", args.run_cache / run_key(run)):

@@ -66,8 +66,8 @@ import time
 from pathlib import Path
 
 from _common import ROOT, command_line, git_head, set_threads
-from run_plan import (CHECKPOINT, append_manifest, load_records, pending_runs, restore_checkpoints, run_workers,
-                      stash_checkpoints, write_json_atomic)
+from run_plan import (CHECKPOINT, append_manifest, load_records, pending_runs, remove_empty_dirs, restore_checkpoints,
+                      run_workers, stash_checkpoints, write_json_atomic)
 
 from torchrl_oirl.data.demos import atomic_file
 from torchrl_oirl.experts.store import EXPERT_DIR, bundled_experts, expert_path
@@ -437,6 +437,16 @@ def carry_skill_snapshots(runs: list[dict], src_dir: Path, dst_dir: Path) -> lis
                     shutil.copyfile(file, dst)
                     copied.append(str(dst))
     return copied
+
+
+def drop_skill_snapshots(finished: list[dict], cache: Path) -> None:
+    """Remove the cached snapshots of the ``finished`` runs (their selection is done), and their run's cache
+    directory once nothing else is in it."""
+    for run in finished:
+        where = cache / run_key(run)
+        if (where / "snapshots").is_dir():
+            shutil.rmtree(where / "snapshots")
+            remove_empty_dirs(where / "checkpoints", where)
 
 
 def bundle_waypoint_experts(run: dict, where: Path, evals: dict, experts: Path | None = None) -> list[str]:
@@ -946,12 +956,7 @@ def main(argv=None) -> None:
         stashed = stash_checkpoints(plan(), args.records, run_key, args.run_dir, args.run_cache, keep=keep.__contains__)
         pending = pending_runs(plan(), args.records, run_key)
         carry_skill_snapshots(pending, args.run_dir, args.run_cache)
-        for run in plan():  # a finished run's snapshots leave the cache: its selection is done
-            if run not in pending and (args.run_cache / run_key(run) / "snapshots").is_dir():
-                shutil.rmtree(args.run_cache / run_key(run) / "snapshots")
-                for d in (args.run_cache / run_key(run) / "checkpoints", args.run_cache / run_key(run)):
-                    if d.is_dir() and not any(d.iterdir()):
-                        d.rmdir()
+        drop_skill_snapshots([r for r in plan() if r not in pending], args.run_cache)
         print(f"stashed {len(stashed)} run(s) to resume into {args.run_cache}: {', '.join(stashed) or '-'}")
         return
     if not args.report:

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 __all__ = ["write_json_atomic", "pending_runs", "run_workers", "append_manifest", "load_records",
-           "stash_checkpoints", "restore_checkpoints"]
+           "stash_checkpoints", "restore_checkpoints", "remove_empty_dirs"]
 
 CHECKPOINT = Path("checkpoints") / "latest.pt"  # a run's checkpoint, relative to its run directory
 
@@ -57,9 +57,7 @@ def stash_checkpoints(plan: Sequence[dict], records: Path, key: Callable[[dict],
         if (records / f"{k}.json").is_file() and not (keep and keep(k)):
             if cached.is_file():
                 cached.unlink()
-                for d in (cached.parent, cached.parent.parent):
-                    if d.is_dir() and not any(d.iterdir()):
-                        d.rmdir()
+                remove_empty_dirs(cached.parent, cached.parent.parent)
             continue
         src = run_dir / k / CHECKPOINT
         if src.is_file():
@@ -69,6 +67,13 @@ def stash_checkpoints(plan: Sequence[dict], records: Path, key: Callable[[dict],
             os.replace(tmp, cached)
             stashed.append(k)
     return stashed
+
+
+def remove_empty_dirs(*dirs: Path) -> None:
+    """Remove each of ``dirs`` (in order, innermost first) that exists and is empty."""
+    for d in dirs:
+        if d.is_dir() and not any(d.iterdir()):
+            d.rmdir()
 
 
 def restore_checkpoints(runs: Sequence[dict], key: Callable[[dict], str], run_dir: Path, cache: Path) -> list[str]:

@@ -32,20 +32,6 @@ from torchrl_oirl.modules import make_option_actor_critic
 from torchrl_oirl.runs import build_policy, make_training_env
 
 
-class ScaledActions(WaypointExpert):
-    """The composed expert with its actions multiplied by ``scale`` (1: the expert itself)."""
-
-    def __init__(self, planner, locomotion, *, scale: float = 1.0) -> None:
-        super().__init__(planner, locomotion)
-        self.scale = scale
-
-    def forward(self, tensordict):
-        tensordict = super().forward(tensordict)
-        if self.scale != 1.0:
-            tensordict.set("action", tensordict.get("action") * self.scale)
-        return tensordict
-
-
 #: A failure counts as "at the block" within this planar distance (m) of the block's sides.
 NEAR_BLOCK = 1.5
 
@@ -115,8 +101,8 @@ def main(argv=None) -> dict:
     p.add_argument("--lookahead", type=float, default=None, help=(
         "the composed tasks' pure-pursuit distance in metres (default: WaypointPlanner's, 2 on Ant-Maze, 3 on Ant-Push)"))
     p.add_argument("--action-scale", type=float, default=1.0, help=(
-        "multiply the composed expert's actions by this factor in (0, 1] on the tasks (a diagnostic: a gentler gait "
-        "of the same skill)"))
+        "the composed expert's gain on its actions, in (0, 1] (WaypointExpert's action_scale: a gentler gait of the "
+        "same skill)"))
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--task-episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=123)
@@ -152,7 +138,7 @@ def main(argv=None) -> dict:
         name = f"{body_prefix(args.body)}{task}"
         maze = make_training_env(name, 1, num_envs=10, seed=args.seed)
         planner = WaypointPlanner.for_env(maze, lookahead=args.lookahead)
-        expert = ScaledActions(planner, actor, scale=args.action_scale)
+        expert = WaypointExpert(planner, actor, action_scale=args.action_scale)
         r = evaluate_success(maze, expert, args.task_episodes, deterministic=True)
         out["tasks"][name] = {"success_rate": r["success_rate"], "length_mean": float(r["lengths"].float().mean()),
                               "episodes": args.task_episodes, "endings": r["endings"], "lookahead": planner.lookahead,

@@ -160,6 +160,13 @@ TABLES = {
                      # SAC's policy swings between nearby checkpoints — the Ant's composed Ant-Maze / Ant-Push
                      # success was 0.80 / 0.75 at 830k steps and 0.30 / 0.30 at 900k (20 episodes each)
                      "skill_selection": {"every": 20_000, "last": 100_000, "episodes": 20},
+                     # then the gain on the chosen skill's actions in the composed expert (train_goal_ant.py
+                     # --action-scales, on the same selection episodes; 1 first: it wins ties): a gain below 1 is a
+                     # gentler gait of the same skill — the 830k skill's actions scaled by 0.8 / 0.9 reached
+                     # Ant-Maze 0.90 / 0.85 and Ant-Push 0.80 / 0.65 of 20 (0.80 / 0.75 unscaled), the 540k skill's
+                     # by 0.5 / 0.6 Ant-Maze 0.90 / 0.80 (0.45 unscaled; results/goal_ant/), while Ant-Push's
+                     # 34 m route in 25 s needs its speed: a gain too low runs out of time there
+                     "skill_action_scales": (1.0, 0.9, 0.8),
                      "gt_skill_from_expert": True,
                      "frames": 1_024_000, "gt_frames": 300_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
@@ -378,7 +385,7 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     (:func:`prepare_pending` puts it there). Returns ``{env: cell}``; the skill's own AntGoal figures are in
     ``where/results.json``. The skill composed is the best of its snapshots over the last
     ``skill_selection["last"]`` steps and its final policy (:func:`skill_snapshots`, ``train_goal_ant.py
-    --select-from``)."""
+    --select-from``), composed with the best of the table's ``skill_action_scales`` (``--action-scales``)."""
     body, tasks = run["body"], sorted({task_of(t) for t in run["targets"]})
     goal_env = f"{body_prefix(body)}AntGoal"
     skill = where / f"{goal_env}-sac.pt"
@@ -397,8 +404,9 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     composed_dir = where / "composed"
     subprocess.run([sys.executable, str(ROOT / "recipes" / "train_goal_ant.py"), "--body", body,
                     "--goal-policy", str(skill), "--seed", str(run["seed"]), "--run-dir", str(composed_dir),
-                    *(["--select-from", *map(str, candidates), "--select-episodes", str(selection["episodes"])]
-                      if candidates else []),
+                    *(["--select-from", *map(str, candidates)] if candidates else []),
+                    "--select-episodes", str(selection["episodes"]),
+                    "--action-scales", *map(str, TABLES[run["table"]]["skill_action_scales"]),
                     "--progress", "false", "--evaluate-composed", *tasks, "--composed-episodes", str(episodes),
                     "--export-composed", str(composed_dir)], check=True, cwd=ROOT)
     composed = json.loads((composed_dir / "results.json").read_text())["composed"]
@@ -804,9 +812,13 @@ def _expert_line(table: str, spec: dict, records: list[dict]) -> str:
         sel = rec["skill_selection"]
         frames = next(c["frames"] for c in sel["candidates"] if c["goal_policy"] == sel["chosen"])
         at = f"{frames:,} steps" if isinstance(frames, int) else "its final steps"
-        chosen = (f" (the skill at {at}, the best of {len(sel['candidates'])} candidates — late "
+        policies = len({c["goal_policy"] for c in sel["candidates"]})
+        gains = sorted({c.get("action_scale", 1.0) for c in sel["candidates"]}, reverse=True)
+        gain = (f", its actions scaled by {sel.get('action_scale', 1.0):g} (the best of the gains "
+                f"{' / '.join(f'{g:g}' for g in gains)})" if len(gains) > 1 else "")
+        chosen = (f" (the skill at {at}, the best of {policies} candidates — late "
                   f"snapshots and the final policy — by its lowest task success over {sel['episodes']} episodes at "
-                  f"other start states)")
+                  f"other start states{gain})")
     return (f"Demonstrators: the composed waypoint experts of run `{key}` (SAC skill + planner on the "
             f"{spec['expert']['body']}){chosen}: success {cells} over {episodes} episodes; bundled where ≥ "
             f"{floor:g}: {', '.join(rec.get('bundled', [])) or 'none'}.")

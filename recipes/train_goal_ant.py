@@ -44,7 +44,8 @@ The final success rate on ``AntGoal`` is always measured with one goal per episo
 Rerunning the same command resumes the training (``<run_dir>/checkpoints/latest.pt``, default
 ``runs/goal-<body>-s<seed>``); once it is complete it only re-evaluates. ``--goal-policy X.pt`` skips
 training and evaluates / bundles an exported locomotion policy; ``--select-from A.pt B.pt ...`` first chooses it
-among several (e.g. a SAC run's snapshots) by their composed success on other start states. Outputs: ``<run_dir>/results.json``
+among several (e.g. a SAC run's snapshots) by their composed success on other start states, and ``--action-scales
+1.0 0.9 0.8`` then the gain on its actions (a gentler gait of the same skill). Outputs: ``<run_dir>/results.json``
 (returns, success rates, command, commit), ``--export``: the locomotion policy as an expert of
 ``<body>Goal`` (``.pt`` + ``.json``, :func:`~torchrl_oirl.experts.save_expert`), ``--export-composed DIR``:
 ``DIR/<body><Task>.pt`` + ``.json`` (:func:`~torchrl_oirl.experts.waypoint.save_waypoint_expert`; command,
@@ -72,6 +73,7 @@ from torchrl_oirl.experts.waypoint import (
     WaypointExpert,
     WaypointPlanner,
     body_prefix,
+    check_action_scale,
     evaluate_success,
     save_waypoint_expert,
 )
@@ -122,6 +124,12 @@ class GoalAntConfig:
                 "the final evaluation's; the one whose lowest task success is highest (the latest on a tie) is "
                 "the goal policy evaluated and exported"})
     select_episodes: int = field(default=20, metadata={"help": "episodes per task of each --select-from candidate"})
+    action_scales: tuple[float, ...] = field(default=(1.0,), metadata={
+        "help": "gain(s) in (0, 1] on the composed expert's actions (WaypointExpert's action_scale: below 1 a gentler "
+                "gait of the same skill). One: that gain. Several: candidates like --select-from's, compared on the "
+                "same selection episodes: the goal policy (--goal-policy, or the one --select-from chose at the "
+                "first gain) composed with each, the gain whose lowest task success is highest (the first listed on "
+                "a tie) is the one evaluated and exported"})
     export_composed: str = field(default="", metadata={
         "help": "directory: write each evaluated composed expert there as <body><Task>.pt + .json"})
 
@@ -144,6 +152,15 @@ class GoalAntConfig:
             raise ValueError(f"select_episodes must be >= 1, got {self.select_episodes}")
         if self.select_from and not self.evaluate_composed:
             raise ValueError("select_from chooses a goal policy by its composed success: give --evaluate-composed too")
+        if not self.action_scales:
+            raise ValueError("action_scales needs at least one gain in (0, 1] (1.0: the skill's actions as they are)")
+        for scale in self.action_scales:
+            check_action_scale(scale)
+        if len(set(self.action_scales)) != len(self.action_scales):
+            raise ValueError(f"action_scales lists a gain twice: {self.action_scales}")
+        if len(self.action_scales) > 1 and not (self.evaluate_composed and (self.goal_policy or self.select_from)):
+            raise ValueError("several action_scales are chosen among by the composed success of an exported goal "
+                             "policy: give --evaluate-composed and --goal-policy (or --select-from) too")
         missing = [c for c in self.select_from if not Path(c).is_file()]
         if missing:
             raise ValueError(f"select_from: no such file(s) {missing}; pass exported locomotion policies (.pt).")
@@ -226,7 +243,8 @@ def load_locomotion(cfg: GoalAntConfig) -> tuple[torch.nn.Module, dict, dict]:
 
 
 def evaluate_composed(cfg: GoalAntConfig, actor, arch: dict, locomotion: dict) -> dict[str, dict]:
-    """Each task of ``cfg.evaluate_composed`` with the composed expert; writes them under ``cfg.export_composed``."""
+    """Each task of ``cfg.evaluate_composed`` with the composed expert (its gain: ``cfg.action_scales[0]``); writes
+    them under ``cfg.export_composed``."""
     prefix = body_prefix(cfg.body)
     out = {}
     for task in cfg.evaluate_composed:
@@ -236,13 +254,14 @@ def evaluate_composed(cfg: GoalAntConfig, actor, arch: dict, locomotion: dict) -
                                 seed=cfg.seed + EVAL_SEED_OFFSET, **params)
         planner = WaypointPlanner.for_env(env)
         clip = cfg.goal_env_params()["goal_observation_clip"]
-        expert = WaypointExpert(planner, actor, goal_observation_clip=clip)
+        scale = cfg.action_scales[0]
+        expert = WaypointExpert(planner, actor, goal_observation_clip=clip, action_scale=scale)
         res = evaluate_success(env, expert, cfg.composed_episodes, deterministic=True)
         env.close()
         row = {"success_rate": res["success_rate"], "episodes": cfg.composed_episodes,
                "return_mean": float(res["returns"].mean()), "length_mean": float(res["lengths"].float().mean()),
                "success_length_mean": _success_length(res),
-               "env_params": params, "planner": planner.config()}
+               "env_params": params, "planner": planner.config(), "action_scale": scale}
         print(f"{env_name}: composed waypoint expert, success {row['success_rate']:.2f} over "
               f"{cfg.composed_episodes} episodes (mean length {row['length_mean']:.0f})")
         if cfg.export_composed:
@@ -253,7 +272,7 @@ def evaluate_composed(cfg: GoalAntConfig, actor, arch: dict, locomotion: dict) -
                     "eval_env_params": params,
                     "command": _command(), "commit": git_commit(), "locomotion": locomotion}
             save_waypoint_expert(path, actor, env_name=env_name, goal_env_name=cfg.goal_env(), arch=arch,
-                                 planner=planner, goal_observation_clip=clip, metadata=meta)
+                                 planner=planner, goal_observation_clip=clip, action_scale=scale, metadata=meta)
             row["export"] = str(path)
             print(f"composed expert written to {path}")
         out[env_name] = row
@@ -267,23 +286,38 @@ success is not measured on the start states it was chosen on."""
 
 
 def select_goal_policy(cfg: GoalAntConfig) -> dict:
-    """Each of ``cfg.select_from`` (and ``cfg.goal_policy``) composed and evaluated on ``cfg.select_episodes``
-    episodes per task at the selection seed; returns ``{"chosen", "episodes", "seed", "candidates": [{"goal_policy",
-    "frames", "success": {env: rate}}]}``, the chosen one the best by its lowest task success (the latest listed on
-    a tie)."""
+    """Each of ``cfg.select_from`` (and ``cfg.goal_policy``) composed with the first of ``cfg.action_scales`` and
+    evaluated on ``cfg.select_episodes`` episodes per task at the selection seed, the best by its lowest task success
+    chosen (the latest listed on a tie); then that policy composed with each other gain of ``cfg.action_scales`` on
+    the same episodes, the best gain chosen (the first listed on a tie). Returns ``{"chosen", "action_scale",
+    "episodes", "seed", "candidates": [{"goal_policy", "frames", "action_scale", "success": {env: rate}}]}``."""
     paths = [*cfg.select_from, *([cfg.goal_policy] if cfg.goal_policy and cfg.goal_policy not in cfg.select_from else [])]
     trial = dataclasses.replace(cfg, composed_episodes=cfg.select_episodes, seed=cfg.seed + SELECTION_SEED_OFFSET,
                                 export_composed="")
-    candidates = []
-    for path in paths:
+    first, *others = cfg.action_scales
+
+    def candidate(path: str, scale: float) -> dict:
         actor, arch, meta = load_locomotion(dataclasses.replace(trial, goal_policy=path))
-        rows = evaluate_composed(trial, actor, arch, meta)
-        candidates.append({"goal_policy": path, "frames": meta.get("frames"),
-                           "success": {env: row["success_rate"] for env, row in rows.items()}})
-    best = max(range(len(candidates)), key=lambda i: (min(candidates[i]["success"].values()), i))
-    print(f"selected {paths[best]} (lowest task success {min(candidates[best]['success'].values()):.2f} over "
-          f"{cfg.select_episodes} episodes per task) of {len(paths)} candidates")
-    return {"chosen": paths[best], "episodes": cfg.select_episodes, "seed": trial.seed, "candidates": candidates}
+        rows = evaluate_composed(dataclasses.replace(trial, action_scales=(scale,)), actor, arch, meta)
+        return {"goal_policy": path, "frames": meta.get("frames"), "action_scale": scale,
+                "success": {env: row["success_rate"] for env, row in rows.items()}}
+
+    def worst(c: dict) -> float:
+        return min(c["success"].values())
+
+    candidates = [candidate(path, first) for path in paths]
+    best = max(range(len(candidates)), key=lambda i: (worst(candidates[i]), i))
+    chosen = candidates[best]
+    print(f"selected {chosen['goal_policy']} (lowest task success {worst(chosen):.2f} over {cfg.select_episodes} "
+          f"episodes per task) of {len(paths)} candidates")
+    gains = [chosen] + [candidate(chosen["goal_policy"], scale) for scale in others]
+    candidates += gains[1:]
+    chosen = max(enumerate(gains), key=lambda ig: (worst(ig[1]), -ig[0]))[1]
+    if others:
+        print(f"selected the action scale {chosen['action_scale']:g} (lowest task success {worst(chosen):.2f}) of "
+              f"{list(cfg.action_scales)}")
+    return {"chosen": chosen["goal_policy"], "action_scale": chosen["action_scale"], "episodes": cfg.select_episodes,
+            "seed": trial.seed, "candidates": candidates}
 
 
 def main(argv=None) -> dict:
@@ -292,9 +326,9 @@ def main(argv=None) -> dict:
     run_dir = cfg.run_dir or f"runs/goal-{cfg.body}-s{cfg.seed}"
     save_config(cfg, f"{run_dir}/config.json")
     selection = None
-    if cfg.select_from:
+    if cfg.select_from or len(cfg.action_scales) > 1:
         selection = select_goal_policy(cfg)
-        cfg = dataclasses.replace(cfg, goal_policy=selection["chosen"])
+        cfg = dataclasses.replace(cfg, goal_policy=selection["chosen"], action_scales=(selection["action_scale"],))
     if cfg.goal_policy:
         actor, arch, locomotion = load_locomotion(cfg)
         result = {"env": cfg.goal_env(), "body": cfg.body, "seed": cfg.seed, "goal_policy": cfg.goal_policy,

@@ -7,6 +7,7 @@ import json
 import pytest
 import torch
 from helpers import load_recipe
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_oirl.experts import load_expert
 from torchrl_oirl.experts.waypoint import WaypointExpert, load_waypoint_expert
@@ -120,7 +121,44 @@ def test_select_from_chooses_the_policy_whose_worst_task_is_best(smoke_run, tmp_
     assert json.loads((tmp_path / "experts" / "AntMaze.json").read_text())["locomotion"]["frames"] == 300
 
 
+def test_action_scales_choose_the_gain_of_the_chosen_policy(smoke_run, tmp_path, monkeypatch):
+    """--action-scales: the policy is chosen at the first gain, then composed with each other gain on the same
+    selection episodes; the gain with the best lowest-task success wins (the first listed on a tie), and the
+    final evaluation and the exported experts use it (their actions are the skill's times the gain)."""
+    d, _, _ = smoke_run
+    recipe = load_recipe("train_goal_ant")
+    table = {1.0: (0.5, 0.9), 0.9: (0.7, 0.8), 0.8: (0.9, 0.7), 0.7: (0.6, 0.6)}  # 0.9 and 0.8 tie at 0.7
+    real, seen = recipe.evaluate_composed, []
+
+    def fake(cfg, actor, arch, locomotion):
+        seen.append((cfg.action_scales, cfg.seed))
+        if cfg.seed != 500:
+            return real(cfg, actor, arch, locomotion)
+        return {t: {"success_rate": x} for t, x in zip(cfg.evaluate_composed, table[cfg.action_scales[0]])}
+
+    monkeypatch.setattr(recipe, "evaluate_composed", fake)
+    out = recipe.main(["--preset", "smoke", "--run-dir", str(tmp_path / "eval"), "--goal-policy", str(d / "AntGoal.pt"),
+                       "--action-scales", "1.0", "0.9", "0.8", "0.7", "--export-composed", str(tmp_path / "experts")])
+    assert out["selection"]["action_scale"] == 0.9 and out["selection"]["chosen"] == str(d / "AntGoal.pt")
+    assert [c["action_scale"] for c in out["selection"]["candidates"]] == [1.0, 0.9, 0.8, 0.7]
+    assert seen == [((s,), 500) for s in (1.0, 0.9, 0.8, 0.7)] + [((0.9,), 0)]
+    assert {row["action_scale"] for row in out["composed"].values()} == {0.9}
+    env = make_training_env("AntMaze", 1, num_envs=2, seed=0)
+    expert, meta = load_waypoint_expert(tmp_path / "experts" / "AntMaze.pt", env)
+    assert expert.action_scale == 0.9 and meta["action_scale"] == 0.9
+    td = env.reset()
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        scaled = expert(td.clone())["action"]
+        expert.action_scale = 1.0
+        plain = expert(td.clone())["action"]
+    torch.testing.assert_close(scaled, 0.9 * plain)
+
+
 @pytest.mark.parametrize("argv,match", [(["--body", "TinyAnt"], "body"),
+                                        (["--action-scales", "1.2"], "action_scale must be a number in (0, 1]"),
+                                        (["--action-scales", "1.0", "0.8"], "several action_scales"),
+                                        (["--action-scales", "0.8", "0.8", "--goal-policy", "a.pt",
+                                          "--evaluate-composed", "AntMaze"], "lists a gain twice"),
                                         (["--evaluate-composed", "AntFly"], "evaluate_composed"),
                                         (["--export-composed", "x"], "evaluate-composed"),
                                         (["--goal-distance", "3", "1"], "goal_distance"),

@@ -85,6 +85,7 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
     assert sac.snapshot_every == paper_tables.TABLES["hierarchical"]["skill_selection"]["every"]
     assert goal.select_from == tuple(str(snapshots / f"frames_{n}.pt") for n in (220_000, 280_000))  # + the final
     assert goal.select_episodes == 20
+    assert goal.action_scales == paper_tables.TABLES["hierarchical"]["skill_action_scales"] == (1.0, 0.9, 0.8)
 
 
 def test_report_is_partial_and_reads_records(tmp_path):
@@ -159,9 +160,10 @@ def test_expert_run_bundles_only_the_experts_that_reach_the_floor(tmp_path, monk
             (Path(cmd[cmd.index("--run-dir") + 1]) / "results.json").write_text(json.dumps(
                 {"composed": composed, "selection": selection}))
 
-    selection = {"chosen": "b.pt", "episodes": 20, "seed": 500, "candidates": [
-        {"goal_policy": "a.pt", "frames": 1_120_000, "success": {}}, {"goal_policy": "b.pt", "frames": 1_160_000,
-                                                                      "success": {}}]}
+    selection = {"chosen": "b.pt", "action_scale": 0.9, "episodes": 20, "seed": 500, "candidates": [
+        {"goal_policy": "a.pt", "frames": 1_120_000, "action_scale": 1.0, "success": {}},
+        {"goal_policy": "b.pt", "frames": 1_160_000, "action_scale": 1.0, "success": {}},
+        {"goal_policy": "b.pt", "frames": 1_160_000, "action_scale": 0.9, "success": {}}]}
     monkeypatch.setattr(paper_tables.subprocess, "run", fake_run)
     run = paper_tables.expert_run("hierarchical")
     record = paper_tables.train_one(run, records, tmp_path / "runs")
@@ -172,7 +174,8 @@ def test_expert_run_bundles_only_the_experts_that_reach_the_floor(tmp_path, monk
     out = tmp_path / "RESULTS.md"
     paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
     assert ("(the skill at 1,160,000 steps, the best of 2 candidates — late snapshots and the final policy — by its "
-            "lowest task success over 20 episodes at other start states): success AntMaze 0.93, AntPush 0.55 over "
+            "lowest task success over 20 episodes at other start states, its actions scaled by 0.9 (the best of the "
+            "gains 1 / 0.9)): success AntMaze 0.93, AntPush 0.55 over "
             "100 episodes; bundled where ≥ 0.9: AntMaze"
             in out.read_text())
 

@@ -259,6 +259,32 @@ def test_composed_expert_file_round_trip(tmp_path):
     assert not is_waypoint_expert(bad)
     with pytest.raises(ValueError, match="corrupt"):
         load_waypoint_expert(bad)
+    assert loaded.action_scale == 1.0 and meta["action_scale"] == 1.0
+
+
+def test_the_composed_experts_gain_scales_its_actions_and_survives_its_file(tmp_path):
+    policy, arch = _policy()
+    for p in policy.parameters():
+        p.data.normal_(0, 0.3)
+    planner = WaypointPlanner("AntMaze")
+    env = make_training_env("AntMaze", 1, num_envs=2, seed=0)
+    td = env.reset()
+    plain = WaypointExpert(planner, policy.eval())(td.clone())
+    gentle = WaypointExpert(planner, policy, action_scale=0.8)(td.clone())
+    assert torch.equal(gentle["action"], 0.8 * plain["action"]) and env.action_spec.is_in(gentle["action"])
+    path = save_waypoint_expert(tmp_path / "AntMaze.pt", policy, env_name="AntMaze", goal_env_name="AntGoal",
+                                arch=arch, planner=planner, action_scale=0.8)
+    loaded, meta = load_waypoint_expert(path, env)
+    assert loaded.action_scale == 0.8 and meta["action_scale"] == 0.8
+    assert torch.equal(loaded(td.clone())["action"], gentle["action"])
+    for bad in (0.0, 1.5, -0.3, True, "0.8"):
+        with pytest.raises(ValueError, match=r"action_scale must be a number in \(0, 1\]"):
+            WaypointExpert(planner, policy, action_scale=bad)
+    blob = torch.load(path, weights_only=True)
+    blob["action_scale"] = 2.0
+    torch.save(blob, tmp_path / "tampered.pt")
+    with pytest.raises(ValueError, match="tampered.pt: action_scale must be"):
+        load_waypoint_expert(tmp_path / "tampered.pt")
 
 
 # ---------------------------------------------------------------- success

@@ -74,8 +74,9 @@ from torchrl_oirl.envs.unwrap import innermost_env
 from torchrl_oirl.trainers.evaluation import evaluate_policy
 
 __all__ = ["WaypointPlanner", "WaypointExpert", "pure_pursuit", "grid_route", "task_of", "maze_task", "body_prefix",
-           "maze_observation_parts", "save_waypoint_expert", "load_waypoint_expert", "is_waypoint_expert", "evaluate_success",
-           "success_fn", "ENDINGS", "MAZE_TORSO_XY", "MAZE_ANT", "PUSH_BLOCK_XY", "WAYPOINT_FORMAT", "TASKS"]
+           "maze_observation_parts", "check_action_scale", "save_waypoint_expert", "load_waypoint_expert",
+           "is_waypoint_expert", "evaluate_success", "success_fn", "ENDINGS", "MAZE_TORSO_XY", "MAZE_ANT",
+           "PUSH_BLOCK_XY", "WAYPOINT_FORMAT", "TASKS"]
 
 TASKS = ("AntMaze", "AntPush")
 #: Torso (x, y) in an Ant-Maze / Ant-Push observation.
@@ -372,6 +373,14 @@ def maze_observation_parts(observation: torch.Tensor, task: str):
     return observation[..., MAZE_TORSO_XY], observation[..., MAZE_ANT], block
 
 
+def check_action_scale(value) -> float:
+    """``value`` as a float if it is a gain in (0, 1] (the actions stay inside the env's box), else a ``ValueError``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < float(value) <= 1.0:
+        raise ValueError(f"action_scale must be a number in (0, 1] (a gain on the skill's actions, which stay inside "
+                         f"the env's action box), got {value!r}.")
+    return float(value)
+
+
 class WaypointExpert(TensorDictModuleBase):
     """The composed expert: :class:`WaypointPlanner` + goal-reaching locomotion policy, on Ant-Maze / Ant-Push.
 
@@ -382,6 +391,9 @@ class WaypointExpert(TensorDictModuleBase):
         goal_observation_clip: the ``AntGoal`` env's ``goal_observation_clip`` the policy was trained with.
         write_waypoint: also write the waypoint under ``"waypoint"`` (for plots; off by default so that
             demonstrations hold only what the env produces and the action).
+        action_scale: the gain on the locomotion policy's actions, in (0, 1] (1: its actions as they are). A gain
+            below 1 is a gentler gait of the same skill: it turns over and throws its torso up less often, and walks
+            slower (``recipes/train_goal_ant.py --action-scales`` chooses it by composed success).
 
     Reads ``"observation"`` (the maze's), ``prev_option`` and ``is_init``; writes what the locomotion policy
     writes (``"action"``, ``"option"`` = 0, log-probabilities, ...). ``num_options`` and ``keys`` are the
@@ -399,12 +411,13 @@ class WaypointExpert(TensorDictModuleBase):
     """
 
     def __init__(self, planner: WaypointPlanner, locomotion, *, goal_observation_clip: float | None = GOAL_OBSERVATION_CLIP,
-                 write_waypoint: bool = False) -> None:
+                 write_waypoint: bool = False, action_scale: float = 1.0) -> None:
         super().__init__()
         self.planner = planner
         self.locomotion = locomotion
         self.goal_observation_clip = goal_observation_clip
         self.write_waypoint = write_waypoint
+        self.action_scale = check_action_scale(action_scale)
         self.keys = locomotion.keys
         self.num_options = locomotion.num_options
         if list(self.keys.observation_keys) != ["observation"]:
@@ -433,6 +446,9 @@ class WaypointExpert(TensorDictModuleBase):
         inner = self.locomotion(inner)
         for key in self.locomotion.out_keys:
             tensordict.set(key, inner.get(key))
+        if self.action_scale != 1.0:
+            # the log-probabilities stay the skill's: the gain is part of the expert, not of its policy's distribution
+            tensordict.set("action", inner.get("action") * self.action_scale)
         if self.write_waypoint:
             tensordict.set("waypoint", waypoint)
         return tensordict
@@ -443,22 +459,25 @@ class WaypointExpert(TensorDictModuleBase):
 
 def save_waypoint_expert(path: str | Path, locomotion, *, env_name: str, goal_env_name: str, arch: dict[str, Any],
                          planner: WaypointPlanner, goal_observation_clip: float | None = GOAL_OBSERVATION_CLIP,
-                         metadata: dict[str, Any] | None = None) -> Path:
+                         action_scale: float = 1.0, metadata: dict[str, Any] | None = None) -> Path:
     """Write the composed expert for ``env_name`` (e.g. ``"AntMaze"``) as ``path`` (.pt) and its ``.json``.
 
     The ``.pt`` holds plain data only (``weights_only`` loadable): ``kind="waypoint"``, the env, the
     planner's :meth:`~WaypointPlanner.config`, and under ``"locomotion"`` the goal env's name, the clip,
-    the :func:`~torchrl_oirl.modules.make_option_actor_critic` arguments (``arch``) and the weights. It has
+    the :func:`~torchrl_oirl.modules.make_option_actor_critic` arguments (``arch``) and the weights, and the
+    expert's ``action_scale`` (:class:`WaypointExpert`). It has
     no top-level ``"actor"``: the plain :func:`~torchrl_oirl.experts.load_expert` refuses it instead of
     loading a goal policy as a maze policy. Files are replaced atomically."""
     path = Path(path)
     if task_of(env_name) != planner.task:
         raise ValueError(f"The planner is for {planner.task}, the expert for {env_name!r}.")
+    action_scale = check_action_scale(action_scale)
     meta = json.loads(json.dumps({"env": env_name, "kind": "waypoint", "goal_env": goal_env_name,
-                                  "planner": planner.config(), **(metadata or {})}, default=str))
+                                  "planner": planner.config(), "action_scale": action_scale, **(metadata or {})},
+                                 default=str))
     state = {k: v.detach().cpu().clone() for k, v in locomotion.state_dict().items()}
     blob = {"format": WAYPOINT_FORMAT, "kind": "waypoint", "env": env_name, "num_options": locomotion.num_options,
-            "planner": planner.config(),
+            "planner": planner.config(), "action_scale": action_scale,
             "locomotion": {"env": goal_env_name, "goal_observation_clip": goal_observation_clip, "arch": dict(arch),
                            "actor": state},
             "metadata": meta}
@@ -515,7 +534,12 @@ def load_waypoint_expert(path: str | Path, env: EnvBase | None = None, *,
     except RuntimeError as err:
         raise ValueError(f"Waypoint expert {path}: the locomotion weights do not fit {loco['env']!r} ({err}).") from err
     actor.eval()
-    expert = WaypointExpert(planner, actor, goal_observation_clip=loco.get("goal_observation_clip", GOAL_OBSERVATION_CLIP))
+    try:
+        scale = check_action_scale(blob.get("action_scale", 1.0))  # files written before the gain existed: 1
+    except ValueError as err:
+        raise ValueError(f"Waypoint expert {path}: {err}") from err
+    expert = WaypointExpert(planner, actor, goal_observation_clip=loco.get("goal_observation_clip", GOAL_OBSERVATION_CLIP),
+                            action_scale=scale)
     return expert, dict(blob.get("metadata") or {})
 
 

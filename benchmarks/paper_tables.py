@@ -125,8 +125,15 @@ TABLES = {
     "hierarchical": {"tasks": {"AntMaze": ["BigAntMaze", "AmputatedAntMaze"], "AntPush": ["BigAntPush", "AmputatedAntPush"]},
                      "seeds": (0, 1, 2), "gt_seeds": (0,), "gt_bodies": ("BigAnt", "AmputatedAnt"),
                      # the demonstrators are a run of the plan: the same construction on the normal Ant, bundled
-                     # as torchrl_oirl/experts/<task>.pt where its composed success reaches the floor (issue 17.1)
-                     "expert": {"body": "Ant", "seed": 0, "frames": 1_200_000, "floor": 0.9},
+                     # as torchrl_oirl/experts/<task>.pt where its composed success over 100 episodes reaches the
+                     # floor. Issue 17.1's target is 0.9 (the report holds them to it); the floor is lower because
+                     # after 1.2M SAC steps and every lever below the skill still turns over about once per 1,000
+                     # steps (composed, 20 episodes each: Ant-Maze 0.80, Ant-Push 0.45-0.70 at 1.16M;
+                     # results/goal_ant/), which Ant-Push's ~450-step route pays for most. So the table runs on the
+                     # best demonstrators reached, provided at least half their episodes succeed; their
+                     # demonstrations are their successful episodes only (runs.oirl.expert_demonstrations), and the
+                     # ground truth is the same construction on each target body, held to no floor
+                     "expert": {"body": "Ant", "seed": 0, "frames": 1_200_000, "floor": 0.5, "target": 0.9},
                      # the SAC skill's healthy bonus (gymnasium's, not the paper's 0.05): the composed experts failed
                      # by ending episodes with the torso above the Ant's healthy range (results/goal_ant/), which this
                      # makes cost ~100 in value; the Ant's skill switched to it at 380k steps (its record's configs)
@@ -819,9 +826,13 @@ def _expert_line(table: str, spec: dict, records: list[dict]) -> str:
         chosen = (f" (the skill at {at}, the best of {policies} candidates — late "
                   f"snapshots and the final policy — by its lowest task success over {sel['episodes']} episodes at "
                   f"other start states{gain})")
+    target = spec["expert"].get("target")
+    missed = [env for env, e in rec["evals"].items() if target is not None and e["success"] < target]
+    aim = (f" (the target is {target:g}{': not reached on ' + ', '.join(missed) if missed else ', reached'}; the "
+           f"demonstrations are their successful episodes)" if target is not None and target != floor else "")
     return (f"Demonstrators: the composed waypoint experts of run `{key}` (SAC skill + planner on the "
             f"{spec['expert']['body']}){chosen}: success {cells} over {episodes} episodes; bundled where ≥ "
-            f"{floor:g}: {', '.join(rec.get('bundled', [])) or 'none'}.")
+            f"{floor:g}{aim}: {', '.join(rec.get('bundled', [])) or 'none'}.")
 
 
 def report(args) -> None:

@@ -49,6 +49,9 @@ class OIRLAntHierarchicalConfig(OIRLTrainingConfig):
     expert: tuple[str, ...] = field(default=(), metadata={
         "help": "one expert .pt per task, in the order of --tasks (default: the bundled waypoint experts; "
                 "recipes/train_goal_ant.py --export-composed writes them)"})
+    successful_demos: bool = field(default=True, metadata={
+        "help": "the demonstrations are the expert's successful episodes only (false: every episode, e.g. to try the "
+                "pipeline with an expert that never reaches the goal)"})
     ground_truth_frames: int = field(default=0, metadata={
         "help": "if > 0: the ground-truth row, PPO trained this many steps on each target's own reward"})
     reward_transfer_frames: int = field(default=0, metadata={"help": "if > 0: also retrain PPO on the learned reward"})

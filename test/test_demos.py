@@ -7,6 +7,7 @@ import pytest
 import torch
 from tensordict import MemoryMappedTensor
 from tensordict.nn import TensorDictModule
+from torchrl.data import Unbounded
 from helpers import FixedLengthEnv
 
 import torchrl_oirl
@@ -105,6 +106,49 @@ def test_collect_with_fewer_episodes_than_envs_and_too_few_steps():
         collect_demonstrations(FixedLengthEnv([50]), _ZERO_POLICY, 1, max_steps=10)
     with pytest.raises(ValueError, match="num_trajectories .* must be an integer >= 1, got 0"):
         collect_demonstrations(FixedLengthEnv([3]), _ZERO_POLICY, 0)
+
+
+class _EveryOtherSucceeds(FixedLengthEnv):
+    """FixedLengthEnv whose "sim_state" is the env's episode index: odd episodes count as successes."""
+
+    def __init__(self, lengths):
+        super().__init__(lengths)
+        n = len(lengths)
+        self.episode = torch.full((n,), -1.0, dtype=torch.float64)
+        self.observation_spec["sim_state"] = Unbounded(shape=(n, 1), dtype=torch.float64)
+
+    def _reset(self, td=None, **kwargs):
+        n = self.batch_size[0]
+        mask = torch.ones(n, dtype=torch.bool) if td is None or "_reset" not in td.keys() else td["_reset"].reshape(n)
+        self.episode[mask] += 1
+        return super()._reset(td, **kwargs).set("sim_state", self.episode.unsqueeze(-1).clone())
+
+    def _step(self, td):
+        return super()._step(td).set("sim_state", self.episode.unsqueeze(-1).clone())
+
+
+def _odd(sim_state):
+    return sim_state[..., 0] % 2 == 1
+
+
+def test_collect_keeps_only_successful_episodes_when_asked():
+    # env 0's episodes last 3 steps, env 1's 5; only odd episodes succeed: each env runs twice its quota
+    data, stats = collect_demonstrations(_EveryOtherSucceeds([3, 5]), _ZERO_POLICY, 4, success=_odd)
+    assert stats["num_trajectories"] == 4 and stats["episodes_run"] == 8 and stats["success_rate"] == 0.5
+    assert [int((data["traj_id"] == t).sum()) for t in range(4)] == [3, 5, 3, 5]  # episode index, then env
+    for t in range(4):
+        ep = data[data["traj_id"] == t]
+        assert _odd(ep["next", "sim_state"][-1]) and ep["observation"][0].item() == 0  # a success, from a reset
+        assert ep["next", "done"][-1].item() and not ep["next", "done"][:-1].any()
+    plain, plain_stats = collect_demonstrations(_EveryOtherSucceeds([3, 5]), _ZERO_POLICY, 4)
+    ends = plain["next", "done"].squeeze(-1)
+    assert "episodes_run" not in plain_stats and _odd(plain["next", "sim_state"][ends]).tolist() == [False, False, True, True]
+    never = lambda s: torch.zeros(s.shape[:-1], dtype=torch.bool)  # noqa: E731
+    with pytest.raises(RuntimeError, match="episodes succeeded within max_steps=20 .* succeeds more often"):
+        collect_demonstrations(_EveryOtherSucceeds([3]), _ZERO_POLICY, 1, max_steps=20, success=never)
+    # an expert that (almost) never succeeds is told so after 10 x the episodes asked for, not after max_steps
+    with pytest.raises(RuntimeError, match=r"succeeded in 0 of 20 episodes, short of 2 successful ones within 10 x"):
+        collect_demonstrations(_EveryOtherSucceeds([3, 3]), _ZERO_POLICY, 2, success=never)
 
 
 def test_collect_runs_each_env_to_its_quota(setup):
@@ -271,7 +315,7 @@ def counting_collect(monkeypatch):
 
     def collect(env, policy, num_trajectories=50, **kw):
         calls.append(num_trajectories)
-        return real(env, policy, num_trajectories)
+        return real(env, policy, num_trajectories, **kw)
 
     monkeypatch.setattr(demos_mod, "collect_demonstrations", collect)
     return calls

@@ -133,7 +133,7 @@ def test_hierarchical_runs_wait_for_the_plans_own_expert_run(monkeypatch):
     assert {r["method"] for r in ready} == {"expert", *paper_tables.METHODS}
     assert all(r["source"] == "AntPush" for r in ready if r["method"] in paper_tables.METHODS)
     assert len(reasons) == 2 and "9 run(s) on AntMaze wait" in reasons[0]
-    assert "hierarchical-expert-Ant-s0-f1200000" in reasons[0] and "0.9" in reasons[0]
+    assert "hierarchical-expert-Ant-s0-f1200000" in reasons[0] and "reaches 0.5" in reasons[0]
     # the ground truth fine-tunes the demonstrators' skill: it waits for both tasks' experts
     assert reasons[1] == ("hierarchical: 2 ground-truth run(s) wait for the run hierarchical-expert-Ant-s0-f1200000 "
                           "to bundle every task's expert (AntMaze, AntPush): they fine-tune its skill on their bodies")
@@ -144,7 +144,7 @@ def test_hierarchical_runs_wait_for_the_plans_own_expert_run(monkeypatch):
 def test_expert_run_bundles_only_the_experts_that_reach_the_floor(tmp_path, monkeypatch):
     experts, records = tmp_path / "experts", tmp_path / "results" / "paper_tables" / "records"
     monkeypatch.setattr(paper_tables, "EXPERT_DIR", experts)
-    success = {"AntMaze": 0.93, "AntPush": 0.55}
+    success = {"AntMaze": 0.63, "AntPush": 0.45}
     real_run = paper_tables.subprocess.run
 
     def fake_run(cmd, *args, **kwargs):
@@ -168,15 +168,15 @@ def test_expert_run_bundles_only_the_experts_that_reach_the_floor(tmp_path, monk
     run = paper_tables.expert_run("hierarchical")
     record = paper_tables.train_one(run, records, tmp_path / "runs")
     assert record["skill_selection"] == selection  # which snapshot of the skill, and every candidate's figures
-    assert record["bundled"] == ["AntMaze"] and record["evals"]["AntPush"]["success"] == 0.55
+    assert record["bundled"] == ["AntMaze"] and record["evals"]["AntPush"]["success"] == 0.45
     assert sorted(p.name for p in experts.iterdir()) == ["AntMaze.json", "AntMaze.pt"]
     assert (experts / "AntMaze.pt").read_bytes() == b"AntMaze"
     out = tmp_path / "RESULTS.md"
     paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
     assert ("(the skill at 1,160,000 steps, the best of 2 candidates — late snapshots and the final policy — by its "
             "lowest task success over 20 episodes at other start states, its actions scaled by 0.9 (the best of the "
-            "gains 1 / 0.9)): success AntMaze 0.93, AntPush 0.55 over "
-            "100 episodes; bundled where ≥ 0.9: AntMaze"
+            "gains 1 / 0.9)): success AntMaze 0.63, AntPush 0.45 over 100 episodes; bundled where ≥ 0.5 (the target "
+            "is 0.9: not reached on AntMaze, AntPush; the demonstrations are their successful episodes): AntMaze"
             in out.read_text())
 
 

@@ -138,7 +138,7 @@ def test_oirl_ant_hierarchical(tmp_path, capsys):
     root = tmp_path / "hier"
     res = _recipe("oirl_ant_hierarchical").main(["--preset", "smoke", "--tasks", "AntMaze", "--bodies", "Amputated",
                                                  "--expert", str(expert), "--run-dir", str(root), "--options", "2",
-                                                 *FAST])
+                                                 "--successful-demos", "false", *FAST])
     out = capsys.readouterr().out
     assert "AmputatedAntMaze" in out and "oIRL (K=2, depth 1)" in out
     assert (root / "option_paths.png").stat().st_size > 0  # the option along the torso's path, with the sub-goals

@@ -262,6 +262,35 @@ def test_composed_expert_file_round_trip(tmp_path):
     assert loaded.action_scale == 1.0 and meta["action_scale"] == 1.0
 
 
+def test_maze_demonstrations_are_the_experts_successful_episodes(tmp_path, monkeypatch):
+    """expert_demonstrations on Ant-Maze / Ant-Push asks the cache for successful episodes only (the env's own
+    success), in an entry of their own; elsewhere every episode counts."""
+    import torchrl_oirl.runs.oirl as oirl
+
+    policy, arch = _policy()
+    path = save_waypoint_expert(tmp_path / "AntMaze.pt", policy, env_name="AntMaze", goal_env_name="AntGoal",
+                                arch=arch, planner=WaypointPlanner("AntMaze"))
+    seen = {}
+
+    def fake_cache(cache_dir, *, env, success=None, **kw):
+        seen[kw["env_name"]] = success
+        return "demos", {}
+
+    monkeypatch.setattr(oirl, "cached_demonstrations", fake_cache)
+    oirl.expert_demonstrations("AntMaze", str(path), 2, 0, cache_dir=tmp_path / "c")
+    oirl.expert_demonstrations("LavaCrossing-M", "LavaCrossing-M", 2, 0, cache_dir=tmp_path / "c")
+    assert seen["LavaCrossing-M"] is None and callable(seen["AntMaze"])
+    env = make_training_env("AntMaze", 1, num_envs=1, seed=0)
+    state = env.reset()["sim_state"].clone()
+    assert not seen["AntMaze"](state).item()
+    at = _state_offset(env.base_env.model, mujoco.mjtState.mjSTATE_QPOS)
+    state[0, at:at + 2] = torch.tensor((0.5, 6.2), dtype=torch.float64)  # the torso in the goal cell
+    assert seen["AntMaze"](state).item()
+    from torchrl_oirl.data.demos import demo_cache_entry
+
+    assert demo_cache_entry("c", "AntMaze", "x", 50, 0, successful=True).name.endswith("-successful")
+
+
 def test_the_composed_experts_gain_scales_its_actions_and_survives_its_file(tmp_path):
     policy, arch = _policy()
     for p in policy.parameters():

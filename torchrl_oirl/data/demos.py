@@ -30,7 +30,7 @@ import secrets
 import shutil
 import sys
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 import torch
@@ -207,6 +207,10 @@ def _body_record(env: EnvBase) -> dict[str, str]:
     return record
 
 
+MAX_FAILURE_RATIO = 10
+"""With a success filter, :func:`collect_demonstrations` gives up after this many times the episodes it was asked for."""
+
+
 @torch.no_grad()
 def collect_demonstrations(
     env: EnvBase,
@@ -215,6 +219,7 @@ def collect_demonstrations(
     *,
     deterministic: bool = False,
     max_steps: int = 100_000,
+    success: Callable[[torch.Tensor], torch.Tensor] | None = None,
 ) -> tuple[TensorDict, dict[str, float]]:
     """Run ``policy`` on the batched ``env`` for ``num_trajectories`` complete, independent episodes.
 
@@ -225,13 +230,20 @@ def collect_demonstrations(
     progress at the end of a fixed-length rollout, would over-represent short episodes.) Episodes
     are ordered by episode index, then env.
 
+    With ``success`` (``f(sim_state [..., D]) -> bool [...]``, e.g.
+    :func:`~torchrl_oirl.experts.waypoint.success_fn`) only successful episodes are demonstrations: env ``i`` runs
+    episodes until ``quota[i]`` of them succeeded (judged at their last step's ``("next", "sim_state")``) and keeps
+    those — a sample of the expert's successes, for an expert that sometimes fails a sparse task.
+
     Returns flat transitions (observations, action, ``next`` observations, reward, done flags,
-    simulator state and step counts, ``traj_id``) and return statistics. The expert acts
+    simulator state and step counts, ``traj_id``) and return statistics (with ``success``, also
+    ``episodes_run`` and ``success_rate``: how many episodes it took, and the share that succeeded). The expert acts
     stochastically by default (AIRL's demonstrations are samples of the expert policy).
 
     Raises:
         ValueError: ``num_trajectories < 1``.
-        RuntimeError: ``max_steps`` batched steps end before every env has run its quota.
+        RuntimeError: ``max_steps`` batched steps end before every env has run its quota, or with ``success``
+            :data:`MAX_FAILURE_RATIO` times ``num_trajectories`` episodes end first.
     """
     if not isinstance(num_trajectories, int) or num_trajectories < 1:
         raise ValueError(f"num_trajectories (the number of expert episodes) must be an integer >= 1, "
@@ -239,7 +251,8 @@ def collect_demonstrations(
     n = env.batch_size.numel() if len(env.batch_size) else 1
     quota = episode_quotas(num_trajectories, n)
     wanted = torch.tensor(quota)
-    ends_seen = torch.zeros(n, dtype=torch.long)
+    kept_seen = torch.zeros(n, dtype=torch.long)  # episodes ended (with success: succeeded) per env
+    ended_total, give_up = 0, MAX_FAILURE_RATIO * num_trajectories  # with success: episodes ended, and how many is too many
     steps: list[TensorDictBase] = []
     keep = None
     etype = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
@@ -251,31 +264,54 @@ def collect_demonstrations(
             if keep is None:
                 keep = [k for k in td.keys(True, True) if not _is_policy_key(k)]
             steps.append(td.select(*keep))
-            ends_seen += td.get(("next", "done")).reshape(n).cpu()
-            if bool((ends_seen >= wanted).all()):
+            ended = td.get(("next", "done")).reshape(n).cpu()
+            if success is not None:
+                ended_total += int(ended.sum())
+                ended = ended & success(td.get(("next", "sim_state"))).reshape(n).cpu()
+                if ended_total >= give_up and not bool((kept_seen + ended >= wanted).all()):
+                    raise RuntimeError(
+                        f"collect_demonstrations: the expert succeeded in {int(kept_seen.sum() + ended.sum())} of "
+                        f"{ended_total} episodes, short of {num_trajectories} successful ones within "
+                        f"{MAX_FAILURE_RATIO} x as many episodes: use an expert that succeeds more often, or keep "
+                        f"every episode (no success filter).")
+            kept_seen += ended
+            if bool((kept_seen >= wanted).all()):
                 break
             td = td_next
         else:
+            what = "succeeded" if success is not None else "ended"
             raise RuntimeError(
-                f"collect_demonstrations: {int(torch.minimum(ends_seen, wanted).sum())} of "
-                f"{num_trajectories} episodes ended within max_steps={max_steps} batched steps; raise max_steps "
-                f"above the env's episode horizon."
+                f"collect_demonstrations: {int(torch.minimum(kept_seen, wanted).sum())} of "
+                f"{num_trajectories} episodes {what} within max_steps={max_steps} batched steps; raise max_steps "
+                f"above the env's episode horizon{' (or use an expert that succeeds more often)' if success else ''}."
             )
     roll = torch.stack(steps, len(env.batch_size)).reshape(n, -1)  # [env, time]
     done = roll.get(("next", "done")).reshape(n, -1)
-    ends = [done[i].nonzero().flatten()[: quota[i]].tolist() for i in range(n)]
+    bounds, episodes_run = [], 0  # per env: (start, end) of the episodes kept
+    for i in range(n):
+        ends = done[i].nonzero().flatten().tolist()
+        starts = [0] + [e + 1 for e in ends[:-1]]
+        if success is not None:
+            won = success(roll[i].get(("next", "sim_state"))[ends]).reshape(-1).tolist()
+            pairs = [(a, b) for a, b, w in zip(starts, ends, won) if w][: quota[i]]
+        else:
+            pairs = list(zip(starts, ends))[: quota[i]]
+        bounds.append(pairs)
+        episodes_run += ends.index(pairs[-1][1]) + 1 if pairs else 0
     episodes: list[TensorDictBase] = []
     for j in range(max(quota)):
         for i in range(n):
             if j < quota[i]:
-                start = ends[i][j - 1] + 1 if j else 0
-                episodes.append(roll[i, start: ends[i][j] + 1])
+                start, end = bounds[i][j]
+                episodes.append(roll[i, start: end + 1])
     returns = torch.stack([ep.get(("next", "reward")).sum() for ep in episodes])
     for i, ep in enumerate(episodes):
         ep.set("traj_id", torch.full(ep.shape, i, dtype=torch.long))
     data = torch.cat(episodes, 0)
     stats = {"expert_return_mean": float(returns.mean()), "expert_return_std": float(returns.std(unbiased=False)),
              "num_trajectories": len(episodes), "num_transitions": int(data.shape[0])}
+    if success is not None:
+        stats.update(episodes_run=episodes_run, success_rate=len(episodes) / episodes_run)
     return data, stats
 
 
@@ -451,15 +487,19 @@ def load_demonstrations(path: str | os.PathLike, *, env: EnvBase | None = None, 
 
 
 def demo_cache_entry(cache_dir: str | os.PathLike, env_name: str, expert_id: str, num_trajectories: int,
-                     seed: int) -> Path:
+                     seed: int, successful: bool = False) -> Path:
     """The cache directory of one demonstration set; :data:`DEMO_COLLECTION_VERSION` is part of the name
-    (v2: episodes split into per-env quotas; v1 kept the first to finish, biased towards short ones)."""
-    return Path(cache_dir) / f"{env_name}-{expert_id}-n{num_trajectories}-s{seed}-v{DEMO_COLLECTION_VERSION}"
+    (v2: episodes split into per-env quotas; v1 kept the first to finish, biased towards short ones), and
+    ``-successful`` where only successful episodes were kept."""
+    return (Path(cache_dir) / f"{env_name}-{expert_id}-n{num_trajectories}-s{seed}-v{DEMO_COLLECTION_VERSION}"
+                              f"{'-successful' if successful else ''}")
 
 
 def cached_demonstrations(cache_dir: str | os.PathLike, *, env: EnvBase, env_name: str, policy, num_trajectories: int,
-                          seed: int, expert_id: str, env_params: dict | None = None) -> tuple[TensorDict, dict]:
-    """Load demonstrations from ``cache_dir/<env>-<expert_id>-n<N>-s<seed>`` or collect and store them there.
+                          seed: int, expert_id: str, env_params: dict | None = None,
+                          success: Callable[[torch.Tensor], torch.Tensor] | None = None) -> tuple[TensorDict, dict]:
+    """Load demonstrations from ``cache_dir/<env>-<expert_id>-n<N>-s<seed>`` or collect and store them there
+    (``success``: only successful episodes, :func:`collect_demonstrations`; an entry of its own).
 
     Safe for runs started at the same moment: the entry is checked and filled while holding
     ``<entry>.lock``, so the first process collects and the others wait, then load its finished
@@ -469,7 +509,7 @@ def cached_demonstrations(cache_dir: str | os.PathLike, *, env: EnvBase, env_nam
     if not isinstance(num_trajectories, int) or num_trajectories < 1:
         raise ValueError(f"num_trajectories (the number of expert episodes) must be an integer >= 1, "
                          f"got {num_trajectories!r}.")
-    path = demo_cache_entry(cache_dir, env_name, expert_id, num_trajectories, seed)
+    path = demo_cache_entry(cache_dir, env_name, expert_id, num_trajectories, seed, successful=success is not None)
     path.parent.mkdir(parents=True, exist_ok=True)
     with _exclusive(path):
         if fcntl is not None:
@@ -483,7 +523,7 @@ def cached_demonstrations(cache_dir: str | os.PathLike, *, env: EnvBase, env_nam
         env.set_seed(seed)
         with torch.random.fork_rng():
             torch.manual_seed(seed)  # the expert's own sampling is seeded too: the cache key names the seed
-            data, stats = collect_demonstrations(env, policy, num_trajectories)
+            data, stats = collect_demonstrations(env, policy, num_trajectories, success=success)
         # replace=False: where no lock exists (no fcntl), a writer that finished first keeps its entry
         save_demonstrations(path, data, env=env, env_name=env_name, env_params=env_params,
                             info={**stats, "seed": seed, "expert": expert_id}, replace=False)

@@ -44,8 +44,15 @@ def default_cache_dir() -> Path:
     return Path(os.environ.get("TORCHRL_OIRL_CACHE", Path.home() / ".cache" / "torchrl-oirl")) / "demos"
 
 
-def expert_demonstrations(env_name: str, expert: str, num_trajectories: int, seed: int, cache_dir: Path | None = None):
-    """Demonstrations of ``expert`` (a bundled name or a .pt path) on ``env_name``, cached on disk."""
+def expert_demonstrations(env_name: str, expert: str, num_trajectories: int, seed: int, cache_dir: Path | None = None,
+                          successful_only: bool | None = None):
+    """Demonstrations of ``expert`` (a bundled name or a .pt path) on ``env_name``, cached on disk.
+
+    ``successful_only`` (default: on Ant-Maze / Ant-Push, sparse tasks whose waypoint experts sometimes turn over):
+    the expert's successful episodes only (the env's own success, :func:`~torchrl_oirl.experts.waypoint.success_fn`),
+    since a failed one would show the learner an Ant lying on its back as expert behaviour."""
+    if successful_only is None:
+        successful_only = maze_task(env_name) is not None
     env = make_training_env(env_name, 1, num_envs=min(num_trajectories, 10), seed=seed)
     actor, meta = load_expert(expert, env, env_name=env_name)
     path = expert_path(expert)
@@ -54,7 +61,8 @@ def expert_demonstrations(env_name: str, expert: str, num_trajectories: int, see
     expert_id = hashlib.sha256(path.read_bytes()).hexdigest()[:10]
     demos, demo_meta = cached_demonstrations(cache_dir or default_cache_dir(), env=env, env_name=env_name,
                                              policy=actor, num_trajectories=num_trajectories, seed=seed,
-                                             expert_id=expert_id)
+                                             expert_id=expert_id,
+                                             success=success_fn(env) if successful_only else None)
     return demos, demo_meta, actor, meta
 
 

@@ -192,10 +192,12 @@ def add_paper_policy_rows(cfg, task: TransferTask) -> None:
 
 def start_transfer_task(cfg, *, source_env: str, targets: Sequence[str], expert: str):
     """The transfer loop's first step: ``cfg.num_demos`` demonstrations of ``expert`` on ``source_env``
-    (cached, seed ``cfg.seed``) and the :class:`~torchrl_oirl.runs.task.TransferTask` they open.
+    (cached, seed ``cfg.seed``; with ``cfg.successful_demos``, where the config has it, or by default on Ant-Maze /
+    Ant-Push, its successful episodes only) and the :class:`~torchrl_oirl.runs.task.TransferTask` they open.
     Returns ``(task, demos, expert_actor)``."""
     print(f"[{source_env}] expert demonstrations: {cfg.num_demos} trajectories of {expert!r}")
-    demos, demo_meta, expert_actor, expert_meta = expert_demonstrations(source_env, expert, cfg.num_demos, cfg.seed)
+    demos, demo_meta, expert_actor, expert_meta = expert_demonstrations(
+        source_env, expert, cfg.num_demos, cfg.seed, successful_only=getattr(cfg, "successful_demos", None))
     print(f"      {demo_meta['num_transitions']} transitions, expert return {demo_meta['expert_return_mean']:.3g}")
     return TransferTask.from_demonstrations(source_env, targets, expert_meta, demo_meta), demos, expert_actor
 

@@ -11,8 +11,9 @@ policy (trained on ``AntGoal``'s dense "move toward this point" reward: SAC, ``r
 or PPO, ``recipes/train_goal_ant.py``, which stalled at goal-success 0.16-0.28, ``results/goal_ant/``) steered
 by a planner over the known maze / push layout, instead of the paper's 20M-step PPO on the sparse task
 reward. Bundled ones (``torchrl_oirl/experts/AntMaze.pt``, ``AntPush.pt``) are used when ``--expert`` is
-not given; their ``.json`` holds the command, seed, commit and success rate over 100 episodes.
-For each task: demonstrations (cached) → for each number of options K (1 = AIRL, 2, 4) train
+not given; their ``.json`` holds the command, seed, commit and success rate over 100 episodes (0.93 on Ant-Maze,
+0.86 on Ant-Push, ``results/goal_ant/README.md``). For each task: demonstrations (the expert's successful episodes,
+cached; ``--successful-demos false`` keeps every episode) → for each number of options K (1 = AIRL, 2, 4) train
 oIRL on the task with the normal Ant → run each policy on the same task with each target body
 (``BigAntMaze``, ``AmputatedAntMaze``, ...) → the table (``results.json``,
 ``transfer_table.{txt,csv}``, PNG plots, ``option_paths.png``: the option along the Ant's path) under

@@ -208,7 +208,7 @@ def _body_record(env: EnvBase) -> dict[str, str]:
 
 
 MAX_FAILURE_RATIO = 10
-"""With a success filter, :func:`collect_demonstrations` gives up after this many times the episodes it was asked for."""
+"""With a success filter, :func:`collect_demonstrations` gives up after this many times the episodes asked for."""
 
 
 @torch.no_grad()
@@ -252,7 +252,7 @@ def collect_demonstrations(
     quota = episode_quotas(num_trajectories, n)
     wanted = torch.tensor(quota)
     kept_seen = torch.zeros(n, dtype=torch.long)  # episodes ended (with success: succeeded) per env
-    ended_total, give_up = 0, MAX_FAILURE_RATIO * num_trajectories  # with success: episodes ended, and how many is too many
+    ended_total, give_up = 0, MAX_FAILURE_RATIO * num_trajectories  # with success: episodes ended, and the limit
     steps: list[TensorDictBase] = []
     keep = None
     etype = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM

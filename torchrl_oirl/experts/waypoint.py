@@ -538,8 +538,8 @@ def load_waypoint_expert(path: str | Path, env: EnvBase | None = None, *,
         scale = check_action_scale(blob.get("action_scale", 1.0))  # files written before the gain existed: 1
     except ValueError as err:
         raise ValueError(f"Waypoint expert {path}: {err}") from err
-    expert = WaypointExpert(planner, actor, goal_observation_clip=loco.get("goal_observation_clip", GOAL_OBSERVATION_CLIP),
-                            action_scale=scale)
+    clip = loco.get("goal_observation_clip", GOAL_OBSERVATION_CLIP)
+    expert = WaypointExpert(planner, actor, goal_observation_clip=clip, action_scale=scale)
     return expert, dict(blob.get("metadata") or {})
 
 

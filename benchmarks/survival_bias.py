@@ -11,9 +11,16 @@ the standard, terminating Ant and target bodies. It records per arm the periodic
 (return, length), the learned reward per step and the training episode lengths.
 
     .venv/bin/python benchmarks/survival_bias.py --frames 409600 --out results/survival_bias/airl_s0.json
+    .venv/bin/python benchmarks/survival_bias.py --env AntMaze --frames 409600 --out results/survival_bias/airl_antmaze_s0.json
 
-The demonstrations are the bundled Ant expert's 50 (cached); every other setting is the gait table's
-(:func:`torchrl_oirl.runs.oirl.train_oirl`, 512 lookahead samples, evaluation every 10 iterations, compiled update).
+``--env AntMaze`` / ``AntPush``: the same on the hierarchical table's tasks (its learners' episodes end when the
+Ant falls, or at the goal), evaluated on the task and its BigAnt / AmputatedAnt versions, where the return is the
+success rate (sparse reward 1 at the goal). The fixed-horizon arm keeps the goal's termination: with a negative
+learned reward, reaching the goal is then the one way to end an episode early.
+
+The demonstrations are the bundled expert's 50 (cached; on the mazes its successful episodes); every other setting
+is the gait table's (:func:`torchrl_oirl.runs.oirl.train_oirl` with ``fixed_horizon`` in the fixed-horizon arm, 512
+lookahead samples, evaluation every 10 iterations, compiled update).
 """
 from __future__ import annotations
 
@@ -24,34 +31,38 @@ from pathlib import Path
 
 from _common import ROOT, command_line, git_head, set_threads
 
-from torchrl_oirl.envs import make_env
-from torchrl_oirl.runs.common import family_defaults, make_training_env
+from torchrl_oirl.experts.waypoint import maze_task
 from torchrl_oirl.runs.curves import learning_curve
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl
 
-ARMS = {"terminating": {}, "fixed_horizon": {"terminate_when_unhealthy": False}}  # the learner's env parameters
+ARMS = ("terminating", "fixed_horizon")  # the learner's envs: the env's own rule, or no end when the body falls
 CURVES = {"eval_return": "eval/return_mean", "eval_length": "eval/length_mean",
           "learned_reward_per_step": "disc/learned_reward_mean", "train_episode_length": "train/episode_length"}
+ENVS = ("Ant", "AntMaze", "AntPush")
 
 
-def run_arm(arm: str, *, k: int, depth: int, frames: int, seed: int, run_dir: Path, episodes: int) -> dict:
-    params = ARMS[arm]
-    n_envs = family_defaults("Ant").num_envs
-    demos, *_ = expert_demonstrations("Ant", "Ant", 50, 0)
+def bodies(env: str) -> tuple[str, ...]:
+    """``env`` and its BigAnt / AmputatedAnt versions (``"AntMaze"`` → ``("AntMaze", "BigAntMaze", ...)``)."""
+    return (env, *(f"{prefix}{env}" for prefix in ("Big", "Amputated")))
+
+
+def run_arm(arm: str, *, env: str, k: int, depth: int, frames: int, seed: int, run_dir: Path, episodes: int) -> dict:
+    demos, *_ = expert_demonstrations(env, env, 50, 0)
     t0 = time.time()
-    out = train_oirl(env_name="Ant", demos=demos, num_options=k, depth=depth, total_frames=frames, seed=seed,
+    out = train_oirl(env_name=env, demos=demos, num_options=k, depth=depth, total_frames=frames, seed=seed,
                      run_dir=run_dir / arm, lookahead_samples=512, eval_every=10, eval_episodes=10, progress=False,
-                     compile=True, env_fn=lambda: make_training_env("Ant", k, num_envs=n_envs, **params),
-                     lookahead_env_fn=lambda n: make_env("Ant", num_envs=n, **params))
-    final = {body: evaluate_on(body, out["actor"], episodes, seed=1000 + seed) for body in ("Ant", "BigAnt", "AmputatedAnt")}
-    return {"learner_env": params, "seconds": time.time() - t0,
+                     compile=True, fixed_horizon=arm == "fixed_horizon")
+    final = {body: evaluate_on(body, out["actor"], episodes, seed=1000 + seed) for body in bodies(env)}
+    cell = lambda r: {"return_mean": r["mean"], "return_std": r["std"], "episodes": episodes,  # noqa: E731
+                      **({"success": r["success"]} if maze_task(env) else {})}
+    return {"learner_env": {"terminate_when_unhealthy": arm != "fixed_horizon"}, "seconds": time.time() - t0,
             "curves": {name: learning_curve(out["history"], key) for name, key in CURVES.items()},
-            "final": {body: {"return_mean": r["mean"], "return_std": r["std"], "episodes": episodes}
-                      for body, r in final.items()}}
+            "final": {body: cell(r) for body, r in final.items()}}
 
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="Ant", choices=list(ENVS), help="the source task (Ant: the gait table's)")
     p.add_argument("--arms", nargs="+", default=list(ARMS), choices=list(ARMS))
     p.add_argument("--options", type=int, default=1, help="K (1: AIRL)")
     p.add_argument("--depth", type=int, default=0)
@@ -62,12 +73,13 @@ def main(argv=None) -> dict:
     p.add_argument("--out", type=Path, default=ROOT / "results" / "survival_bias" / "airl_s0.json")
     args = p.parse_args(argv)
     set_threads(1)
-    result = {"command": command_line(), "commit": git_head(), "seed": args.seed, "options": args.options,
-              "depth": args.depth, "frames": args.frames, "arms": {}}
+    result = {"command": command_line(), "commit": git_head(), "env": args.env, "seed": args.seed,
+              "options": args.options, "depth": args.depth, "frames": args.frames, "arms": {}}
+    name = f"K{args.options}-d{args.depth}-s{args.seed}"
+    name = name if args.env == "Ant" else f"{args.env}-{name}"  # Ant: the directory the first runs used
     for arm in args.arms:
-        result["arms"][arm] = run_arm(arm, k=args.options, depth=args.depth, frames=args.frames, seed=args.seed,
-                                      run_dir=args.run_dir / f"K{args.options}-d{args.depth}-s{args.seed}",
-                                      episodes=args.episodes)
+        result["arms"][arm] = run_arm(arm, env=args.env, k=args.options, depth=args.depth, frames=args.frames,
+                                      seed=args.seed, run_dir=args.run_dir / name, episodes=args.episodes)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=1))  # after each arm: a stopped run keeps the first
         fin = result["arms"][arm]["final"]

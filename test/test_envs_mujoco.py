@@ -311,8 +311,9 @@ def test_halfcheetah_never_terminates():
     assert not rollout["next", "terminated"].any()
 
 
-def test_maze_goal_reward_and_termination():
-    env = make_env("AntMaze", num_envs=2, seed=0)
+@pytest.mark.parametrize("at_goal_ends", [True, False])
+def test_maze_goal_reward_and_termination(at_goal_ends):
+    env = make_env("AntMaze", num_envs=2, seed=0, terminate_at_goal=at_goal_ends)
     assert env.max_episode_steps == 500
     np.testing.assert_array_equal(env.goal_center, [0.0, 6.0])
     env.reset()
@@ -322,8 +323,11 @@ def test_maze_goal_reward_and_termination():
         q[:2] = x, y
         states.append(_hand_state(env, q, np.zeros(env.model.nv))[0])
     out = env.step(_restore(env, torch.stack(states)).set("action", torch.zeros(2, 8)))["next"]
-    assert out["reward"].squeeze(-1).tolist() == [1.0, 0.0]
-    assert out["terminated"].squeeze(-1).tolist() == [True, False]
+    assert out["reward"].squeeze(-1).tolist() == [1.0, 0.0]  # paid in the goal either way
+    assert out["terminated"].squeeze(-1).tolist() == [at_goal_ends, False]
+    if at_goal_ends:
+        with pytest.raises(TypeError, match="terminate_at_goal must be True or False"):
+            make_env("AntMaze", num_envs=1, terminate_at_goal="no")
     np.testing.assert_allclose(out["observation"][:, :2].numpy(), [[0.5, 5.5], [3.0, 0.0]], atol=0.05)
     # Walls are there: the rollout's walls are static geoms of the world body.
     assert sum(env.model.geom_bodyid == 0) == 1 + sum(v == 1 for row in env.STRUCTURE for v in row)

@@ -99,6 +99,9 @@ def test_fixed_horizon_is_refused_where_episodes_do_not_end_at_a_fall():
 
     assert learner_env_params("Ant", True) == learner_env_params("Walker2d", True) == {"terminate_when_unhealthy": False}
     assert learner_env_params("HalfCheetah", True) == {} == learner_env_params("Ant", False)  # never ends early
+    # the mazes end an episode at the goal too: a fixed horizon turns both off
+    assert learner_env_params("AntPush", True) == learner_env_params("BigAntMaze", True) == {
+        "terminate_when_unhealthy": False, "terminate_at_goal": False}
     with pytest.raises(ValueError, match=r"'LavaCrossing-M' \(minigrid\) has no such rule: drop --fixed-horizon"):
         validate_training_fields(RECIPE.OIRLTransferConfig(source_env="LavaCrossing-M", targets=(), fixed_horizon=True))
 

@@ -23,7 +23,8 @@ the Ant starts at the origin, in cell ``r``)::
 
 Reward: sparse, ``goal_reward`` (1) on reaching the goal, 0 elsewhere; reaching
 it terminates the episode, as does an unhealthy torso (same rule as
-:class:`~torchrl_oirl.envs.locomotion.AntEnv`). Episodes truncate after 500 steps.
+:class:`~torchrl_oirl.envs.locomotion.AntEnv`; ``terminate_at_goal=False`` and
+``terminate_when_unhealthy=False`` turn either off). Episodes truncate after 500 steps.
 
 Observation: torso (x, y), then the 105-dim Ant layout of
 :class:`~torchrl_oirl.envs.locomotion.AntEnv` (107 dims); Ant-Push appends the
@@ -79,6 +80,9 @@ class AntMazeEnv(AntEnv):
         maze_scaling: cell size in metres (3.0).
         maze_height: wall height in cells (2.0 → 6 m at scaling 3, as rllab).
         goal_reward: reward for reaching the goal.
+        terminate_at_goal: end the episode on reaching the goal (False: it runs to its time limit, paid
+            ``goal_reward`` at every step with the torso in the goal — a fixed horizon, as HIRO's Ant envs and
+            imitation's ``seals`` envs, for a learner whose learned reward's sign must not decide where it stops).
         max_episode_steps: truncation horizon (500).
         **ant_kwargs: :class:`~torchrl_oirl.envs.locomotion.AntEnv` arguments
             (``morphology``, ``healthy_z_range``, ``seed``, ...).
@@ -99,10 +103,14 @@ class AntMazeEnv(AntEnv):
         maze_scaling: float | None = None,
         maze_height: float | None = None,
         goal_reward: float = 1.0,
+        terminate_at_goal: bool = True,
         max_episode_steps: int = 500,
         camera: str | int = "top",
         **ant_kwargs,
     ) -> None:
+        if not isinstance(terminate_at_goal, bool):
+            raise TypeError(f"terminate_at_goal must be True or False, got {terminate_at_goal!r}.")
+        self.terminate_at_goal = terminate_at_goal
         scaling = self.DEFAULT_SCALING if maze_scaling is None else maze_scaling
         height = self.DEFAULT_HEIGHT if maze_height is None else maze_height
         for name, value in (("maze_scaling", scaling), ("maze_height", height)):
@@ -169,7 +177,8 @@ class AntMazeEnv(AntEnv):
         return self.goal_reward * self.at_goal(qpos)
 
     def _compute_terminated(self, qpos, qvel):
-        return self.at_goal(qpos) | super()._compute_terminated(qpos, qvel)
+        fell = super()._compute_terminated(qpos, qvel)
+        return self.at_goal(qpos) | fell if self.terminate_at_goal else fell
 
 
 class AntPushEnv(AntMazeEnv):

@@ -60,6 +60,8 @@ def learner_env_params(env_name: str, fixed_horizon: bool) -> dict[str, Any]:
     With ``fixed_horizon`` a body whose episode ends when it falls (the envs with ``terminate_when_unhealthy``:
     Ant, Walker2d and their variants) runs every episode to its time limit instead, as imitation's ``seals`` envs:
     a negative learned reward can then not be escaped by falling (the survival bias, ``results/survival_bias/``).
+    On Ant-Maze / Ant-Push the goal does not end it either (``terminate_at_goal``): no early end of any kind, so the
+    learned reward's sign makes no exit attractive, and the task's goal says nothing the demonstrations do not.
     Evaluation keeps each env's own rule. A MuJoCo env that never ends early (HalfCheetah) needs nothing; any other
     family is an error (its episodes end at a goal or a time limit, not at a fall)."""
     if not fixed_horizon:
@@ -67,15 +69,16 @@ def learner_env_params(env_name: str, fixed_horizon: bool) -> dict[str, Any]:
     if env_family(env_name) != "mujoco":
         raise ValueError(f"fixed_horizon applies to MuJoCo bodies that end an episode when they fall (Ant, Walker2d and "
                          f"their variants); {env_name!r} ({env_family(env_name)}) has no such rule: drop --fixed-horizon.")
-    return {"terminate_when_unhealthy": False} if _ends_when_unhealthy(env_name) else {}
+    return {name: False for name in _early_ends(env_name)}
 
 
 @functools.lru_cache(maxsize=None)
-def _ends_when_unhealthy(env_name: str) -> bool:
-    """Whether ``env_name``'s episodes end when the body falls (asked of a one-env copy, once per name)."""
+def _early_ends(env_name: str) -> tuple[str, ...]:
+    """The switches of ``env_name``'s early ends: ``terminate_when_unhealthy`` where an episode ends when the body
+    falls, ``terminate_at_goal`` where it ends at a goal (asked of a one-env copy, once per name)."""
     env = make_env(env_name, num_envs=1)
     try:
-        return hasattr(env, "terminate_when_unhealthy")
+        return tuple(name for name in ("terminate_when_unhealthy", "terminate_at_goal") if hasattr(env, name))
     finally:
         env.close()
 

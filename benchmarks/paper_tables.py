@@ -175,6 +175,13 @@ TABLES = {
                      # 34 m route in 25 s needs its speed: a gain too low runs out of time there
                      "skill_action_scales": (1.0, 0.9, 0.8),
                      "gt_skill_from_expert": True,
+                     # the oIRL/AIRL learners train at a fixed horizon (train_oirl(fixed_horizon=True): in their
+                     # own envs neither a fall nor the goal ends an episode, as imitation's seals envs, AIRL's own
+                     # Ant and HIRO's Ant-Push; evaluation keeps the tasks' rules). Under the tasks' rules the
+                     # AIRL learner on Ant-Maze ended its episodes within 8 steps by 676k of its 1M steps (its
+                     # discriminator's reward -10.6 per step; results/survival_bias/): the gait table's survival
+                     # bias, which on a task judged by reaching a goal leaves nothing to measure
+                     "learner_fixed_horizon": True,
                      "frames": 1_024_000, "gt_frames": 300_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
@@ -196,7 +203,8 @@ def plan() -> list[dict]:
                 if i < len(spec["seeds"]):
                     for method in METHODS:
                         runs.append({"table": table, "method": method, "source": source, "targets": targets,
-                                     "seed": spec["seeds"][i], "frames": spec["frames"]})
+                                     "seed": spec["seeds"][i], "frames": spec["frames"],
+                                     **({"fixed_horizon": True} if spec.get("learner_fixed_horizon") else {})})
                 if i < len(spec["gt_seeds"]) and "gt_bodies" not in spec:
                     for target in targets:
                         runs.append({"table": table, "method": "ground truth", "source": source, "targets": [target],
@@ -362,7 +370,8 @@ def run_key(run: dict) -> str:
         return (f"{run['table']}-{run['method'].replace(' ', '_')}-reward-{run['targets'][0]}-s{run['seed']}"
                 f"-f{run['frames']}")
     where = run.get("body") or (run["targets"][0] if run["method"] == "ground truth" else run["source"])
-    return f"{run['table']}-{run['method'].replace(' ', '_')}-{where}-s{run['seed']}-f{run['frames']}"
+    horizon = "-fixed_horizon" if run.get("fixed_horizon") else ""  # not the same run as one under the env's rule
+    return f"{run['table']}-{run['method'].replace(' ', '_')}-{where}{horizon}-s{run['seed']}-f{run['frames']}"
 
 
 PATH_EPISODES_KEPT = 2
@@ -494,7 +503,8 @@ def train_policy(run: dict, where: Path):
     demos, _, _, _ = expert_demonstrations(run["source"], run["source"], 50, 0)
     out = train_oirl(env_name=run["source"], demos=demos, num_options=k, depth=depth, total_frames=run["frames"],
                      seed=run["seed"], run_dir=where, lookahead_samples=512, eval_every=10,
-                     eval_episodes=min(episodes, 10), progress=False, compile=compile)
+                     eval_episodes=min(episodes, 10), progress=False, compile=compile,
+                     fixed_horizon=run.get("fixed_horizon", False))
     return out["actor"], learning_curve(out["history"], "eval/return_mean"), out["arch"], out["discriminator"]
 
 
@@ -853,8 +863,10 @@ def report(args) -> None:
         key = _metric_key(spec)
         targets = [t for ts in spec["tasks"].values() for t in ts]
         state = "complete" if len(finished) == len(runs) else f"PARTIAL: {len(finished)} of {len(runs)} runs"
+        horizon = (" (trained at a fixed horizon: in the learners' own envs neither a fall nor the goal ends an "
+                   "episode; evaluated under the tasks' rules)" if spec.get("learner_fixed_horizon") else "")
         lines += [f"## {table} table ({metric} on the target, direct policy transfer) — {state}", "",
-                  f"Budget: {spec['frames']} steps per oIRL/AIRL run, {spec['gt_frames']} for ground truth; "
+                  f"Budget: {spec['frames']} steps per oIRL/AIRL run{horizon}, {spec['gt_frames']} for ground truth; "
                   f"{spec['eval_episodes']} evaluation episodes per seed.", ""]
         if "expert" in spec:
             lines += [_expert_line(table, spec, records), ""]

@@ -123,6 +123,32 @@ def test_a_table_without_its_expert_says_how_to_make_it(tmp_path, monkeypatch):
     assert not (tmp_path / "runs").exists()
 
 
+def test_hierarchical_learners_train_at_a_fixed_horizon(tmp_path, monkeypatch):
+    """The hierarchical table's oIRL/AIRL runs are fixed-horizon runs (their own key), and train_policy hands that
+    to train_oirl; the other tables' learners and the table's ground truth keep the env's rule."""
+    runs = paper_tables.plan()
+    hier = [r for r in runs if r["table"] == "hierarchical" and r["method"] in paper_tables.METHODS]
+    assert len(hier) == 18 and all(r["fixed_horizon"] for r in hier)
+    assert paper_tables.run_key(hier[0]) == "hierarchical-AIRL-AntMaze-fixed_horizon-s0-f1024000"
+    others = [r for r in runs if r not in hier and not paper_tables.is_reward_transfer(r)]
+    assert not any(r.get("fixed_horizon") for r in others)
+    assert paper_tables.run_key(next(r for r in others if r["table"] == "gait")) == "gait-AIRL-Ant-s0-f1024000"
+    seen = {}
+
+    def fake_train(**kwargs):
+        seen.update(kwargs)
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(paper_tables, "train_oirl", fake_train)
+    monkeypatch.setattr(paper_tables, "expert_demonstrations", lambda *a, **k: ("demos", {}, None, {}))
+    with pytest.raises(RuntimeError, match="stop here"):
+        paper_tables.train_policy(hier[0], tmp_path)
+    assert seen["fixed_horizon"] is True and seen["env_name"] == "AntMaze"
+    with pytest.raises(RuntimeError, match="stop here"):
+        paper_tables.train_policy(next(r for r in others if r["table"] == "gait"), tmp_path)
+    assert seen["fixed_horizon"] is False
+
+
 def test_hierarchical_runs_wait_for_the_plans_own_expert_run(monkeypatch):
     runs = [r for r in paper_tables.plan() if r["table"] == "hierarchical"]
     expert = paper_tables.expert_run("hierarchical")

@@ -127,12 +127,12 @@ TABLES = {
                      # the demonstrators are a run of the plan: the same construction on the normal Ant, bundled
                      # as torchrl_oirl/experts/<task>.pt where its composed success over 100 episodes reaches the
                      # floor. Issue 17.1's target is 0.9 (the report holds them to it); the floor is lower because
-                     # after 1.2M SAC steps and every lever below the skill still turns over about once per 1,000
-                     # steps (composed, 20 episodes each: Ant-Maze 0.80, Ant-Push 0.45-0.70 at 1.16M;
-                     # results/goal_ant/), which Ant-Push's ~450-step route pays for most. So the table runs on the
-                     # best demonstrators reached, provided at least half their episodes succeed; their
-                     # demonstrations are their successful episodes only (runs.oirl.expert_demonstrations), and the
-                     # ground truth is the same construction on each target body, held to no floor
+                     # after 1.2M SAC steps and every lever below the skill still turns over now and then, which
+                     # Ant-Push's ~450-step route pays for most (the chosen expert: Ant-Maze 0.93, Ant-Push 0.86
+                     # over 100 episodes; results/goal_ant/). So the table runs on the best demonstrators reached,
+                     # provided at least half their episodes succeed; their demonstrations are their successful
+                     # episodes only (runs.oirl.expert_demonstrations), and the ground truth is the same
+                     # construction on each target body, held to no floor
                      "expert": {"body": "Ant", "seed": 0, "frames": 1_200_000, "floor": 0.5, "target": 0.9},
                      # the SAC skill's healthy bonus (gymnasium's, not the paper's 0.05): the composed experts failed
                      # by ending episodes with the torso above the Ant's healthy range (results/goal_ant/), which this

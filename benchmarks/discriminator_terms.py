@@ -12,8 +12,8 @@ on the 50 demonstrations and on a fresh rollout of the learner in its own traini
     .venv/bin/python benchmarks/discriminator_terms.py --env AntMaze --fixed-horizon \\
         --run-dir runs/survival_bias/AntMaze-K1-d0-s0/fixed_horizon --out results/survival_bias/discriminator_terms_antmaze.json
 
-Writes per side the mean of ``f``, ``log π``, the logit and ``D``, and the share of action entries within 0.01 of the
-box's edges (±1).
+Writes per side the mean of ``f``, ``log π``, the logit and ``D``, and the share of action entries within 1 % of the
+learner's box's edges (±1, or ``±--action-bound``).
 """
 from __future__ import annotations
 
@@ -28,14 +28,15 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl_oirl.runs.oirl import build_oirl, expert_demonstrations
 
 
-def terms(loss, td, log_pi: torch.Tensor) -> dict[str, float]:
-    """Means of f (the executed option's), log π, the logit and D over the transitions ``td``."""
+def terms(loss, td, log_pi: torch.Tensor, edge: float = 1.0) -> dict[str, float]:
+    """Means of f (the executed option's), log π, the logit and D over the transitions ``td``, and the share of
+    action entries within 1 % of ``edge`` (the learner's action bound) in size."""
     obs, next_obs = loss.actor.observations(td), loss.actor.observations(td, next_=True)
     f = loss.discriminator.f(obs, td.get("action"), next_obs, td.get(("next", "terminated")))
     option = td.get("option", None)
     f = f[..., 0] if option is None else f.gather(-1, option.long().unsqueeze(-1)).squeeze(-1)
     logit = f - log_pi
-    saturated = (td.get("action").abs() > 0.99).double().mean()
+    saturated = (td.get("action").abs() > 0.99 * edge).double().mean()
     return {"f": float(f.mean()), "log_pi": float(log_pi.mean()), "logit": float(logit.mean()),
             "D": float(torch.sigmoid(logit).mean()), "saturated_action_share": float(saturated)}
 
@@ -50,6 +51,7 @@ def main(argv=None) -> dict:
     p.add_argument("--frames", type=int, default=409_600, help="the run's budget (what it was built with)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--fixed-horizon", action="store_true", help="the run's learner envs had a fixed horizon")
+    p.add_argument("--action-bound", type=float, default=None, help="the run's learner action bound, if it had one")
     p.add_argument("--steps", type=int, default=500, help="rollout steps per learner env")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
@@ -60,7 +62,8 @@ def main(argv=None) -> dict:
     demos, *_ = expert_demonstrations(args.env, args.env, 50, 0)
     run = build_oirl(env_name=args.env, demos=demos, num_options=args.options, depth=args.depth,
                      total_frames=args.frames, seed=args.seed, run_dir=args.run_dir, lookahead_samples=512,
-                     eval_every=10, eval_episodes=10, progress=False, compile=True, fixed_horizon=args.fixed_horizon)
+                     eval_every=10, eval_episodes=10, progress=False, compile=True, fixed_horizon=args.fixed_horizon,
+                     action_bound=args.action_bound)
     trainer = run["trainer"]
     trainer.resume()
     loss = trainer.batch_hooks[0].loss  # the RecursiveDiscriminatorLoss the run trained its discriminator with
@@ -69,15 +72,16 @@ def main(argv=None) -> dict:
     expert_log_pi = actor.all_options_log_prob(expert, expert.get("action"))[..., 0] if args.options == 1 else None
     if expert_log_pi is None:
         raise SystemExit("K > 1: the expert's option is not observed; this measures AIRL runs (--options 1).")
+    edge = 1.0 if args.action_bound is None else min(args.action_bound, 1.0)  # the learner's box: Ant's is ±1
     env = trainer.env_fn()
     env.set_seed(args.seed + 7)
     with set_exploration_type(ExplorationType.RANDOM):
         rollout = env.rollout(args.steps, actor, break_when_any_done=False).reshape(-1)
     env.close()
     out = {"command": command_line(), "commit": git_head(), "env": args.env, "run_dir": str(args.run_dir),
-           "frames_done": trainer.frames, "fixed_horizon": args.fixed_horizon,
-           "expert": terms(loss, expert, expert_log_pi),
-           "learner": terms(loss, rollout, rollout.get("action_log_prob"))}
+           "frames_done": trainer.frames, "fixed_horizon": args.fixed_horizon, "action_bound": args.action_bound,
+           "expert": terms(loss, expert, expert_log_pi, edge),
+           "learner": terms(loss, rollout, rollout.get("action_log_prob"), edge)}
     print(json.dumps(out, indent=1))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

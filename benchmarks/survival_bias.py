@@ -46,12 +46,13 @@ def bodies(env: str) -> tuple[str, ...]:
     return (env, *(f"{prefix}{env}" for prefix in ("Big", "Amputated")))
 
 
-def run_arm(arm: str, *, env: str, k: int, depth: int, frames: int, seed: int, run_dir: Path, episodes: int) -> dict:
+def run_arm(arm: str, *, env: str, k: int, depth: int, frames: int, seed: int, run_dir: Path, episodes: int,
+            action_bound: float | None = None) -> dict:
     demos, *_ = expert_demonstrations(env, env, 50, 0)
     t0 = time.time()
     out = train_oirl(env_name=env, demos=demos, num_options=k, depth=depth, total_frames=frames, seed=seed,
                      run_dir=run_dir / arm, lookahead_samples=512, eval_every=10, eval_episodes=10, progress=False,
-                     compile=True, fixed_horizon=arm == "fixed_horizon")
+                     compile=True, fixed_horizon=arm == "fixed_horizon", action_bound=action_bound)
     final = {body: evaluate_on(body, out["actor"], episodes, seed=1000 + seed) for body in bodies(env)}
     cell = lambda r: {"return_mean": r["mean"], "return_std": r["std"], "episodes": episodes,  # noqa: E731
                       **({"success": r["success"]} if maze_task(env) else {})}
@@ -64,6 +65,8 @@ def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="Ant", choices=list(ENVS), help="the source task (Ant: the gait table's)")
     p.add_argument("--arms", nargs="+", default=list(ARMS), choices=list(ARMS))
+    p.add_argument("--action-bound", type=float, default=None, help=(
+        "the learner's policies act within [-b, b] (default: the env's box); e.g. the demonstrations' range"))
     p.add_argument("--options", type=int, default=1, help="K (1: AIRL)")
     p.add_argument("--depth", type=int, default=0)
     p.add_argument("--frames", type=int, default=409_600)
@@ -74,12 +77,15 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     set_threads(1)
     result = {"command": command_line(), "commit": git_head(), "env": args.env, "seed": args.seed,
-              "options": args.options, "depth": args.depth, "frames": args.frames, "arms": {}}
+              "options": args.options, "depth": args.depth, "frames": args.frames, "action_bound": args.action_bound,
+              "arms": {}}
     name = f"K{args.options}-d{args.depth}-s{args.seed}"
     name = name if args.env == "Ant" else f"{args.env}-{name}"  # Ant: the directory the first runs used
+    name += "" if args.action_bound is None else f"-bound{args.action_bound:g}"
     for arm in args.arms:
         result["arms"][arm] = run_arm(arm, env=args.env, k=args.options, depth=args.depth, frames=args.frames,
-                                      seed=args.seed, run_dir=args.run_dir / name, episodes=args.episodes)
+                                      seed=args.seed, run_dir=args.run_dir / name, episodes=args.episodes,
+                                      action_bound=args.action_bound)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=1))  # after each arm: a stopped run keeps the first
         fin = result["arms"][arm]["final"]

@@ -135,3 +135,19 @@ def test_recipe_build_trains_like_build_oirl(tmp_path):
     _assert_same_wiring(t1, t2)
     strip = lambda h: [{k: v for k, v in e.items() if not k.startswith("time/")} for e in h]  # noqa: E731
     assert strip(h1) == strip(h2)
+
+
+def test_build_oirl_bounds_the_learners_actions(tmp_path):
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    demos = TensorDict({"observation": torch.zeros(4, 1)}, [4])
+    run = build_oirl(env_name="Ant", demos=demos, num_options=1, depth=0, total_frames=2048, seed=0,
+                     run_dir=tmp_path, logger="none", progress=False, action_bound=0.3)
+    assert run["arch"]["action_bound"] == 0.3
+    env = run["trainer"].env_fn()
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        actions = env.rollout(20, run["actor"])["action"]
+    assert actions.abs().max() <= 0.3 and actions.abs().max() > 0.2  # inside the bound, and using it
+    plain = build_oirl(env_name="Ant", demos=demos, num_options=1, depth=0, total_frames=2048, seed=0,
+                       run_dir=tmp_path / "plain", logger="none", progress=False)
+    assert "action_bound" not in plain["arch"] or plain["arch"]["action_bound"] is None

@@ -52,6 +52,7 @@ def main(argv=None) -> dict:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--fixed-horizon", action="store_true", help="the run's learner envs had a fixed horizon")
     p.add_argument("--action-bound", type=float, default=None, help="the run's learner action bound, if it had one")
+    p.add_argument("--loc-bound", type=float, default=None, help="the run's learner mean bound, if it had one")
     p.add_argument("--steps", type=int, default=500, help="rollout steps per learner env")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
@@ -63,7 +64,7 @@ def main(argv=None) -> dict:
     run = build_oirl(env_name=args.env, demos=demos, num_options=args.options, depth=args.depth,
                      total_frames=args.frames, seed=args.seed, run_dir=args.run_dir, lookahead_samples=512,
                      eval_every=10, eval_episodes=10, progress=False, compile=True, fixed_horizon=args.fixed_horizon,
-                     action_bound=args.action_bound)
+                     action_bound=args.action_bound, loc_bound=args.loc_bound)
     trainer = run["trainer"]
     trainer.resume()
     loss = trainer.batch_hooks[0].loss  # the RecursiveDiscriminatorLoss the run trained its discriminator with
@@ -80,6 +81,7 @@ def main(argv=None) -> dict:
     env.close()
     out = {"command": command_line(), "commit": git_head(), "env": args.env, "run_dir": str(args.run_dir),
            "frames_done": trainer.frames, "fixed_horizon": args.fixed_horizon, "action_bound": args.action_bound,
+           "loc_bound": args.loc_bound,
            "expert": terms(loss, expert, expert_log_pi, edge),
            "learner": terms(loss, rollout, rollout.get("action_log_prob"), edge)}
     print(json.dumps(out, indent=1))

@@ -47,12 +47,13 @@ def bodies(env: str) -> tuple[str, ...]:
 
 
 def run_arm(arm: str, *, env: str, k: int, depth: int, frames: int, seed: int, run_dir: Path, episodes: int,
-            action_bound: float | None = None) -> dict:
+            action_bound: float | None = None, loc_bound: float | None = None) -> dict:
     demos, *_ = expert_demonstrations(env, env, 50, 0)
     t0 = time.time()
     out = train_oirl(env_name=env, demos=demos, num_options=k, depth=depth, total_frames=frames, seed=seed,
                      run_dir=run_dir / arm, lookahead_samples=512, eval_every=10, eval_episodes=10, progress=False,
-                     compile=True, fixed_horizon=arm == "fixed_horizon", action_bound=action_bound)
+                     compile=True, fixed_horizon=arm == "fixed_horizon", action_bound=action_bound,
+                     loc_bound=loc_bound)
     final = {body: evaluate_on(body, out["actor"], episodes, seed=1000 + seed) for body in bodies(env)}
     cell = lambda r: {"return_mean": r["mean"], "return_std": r["std"], "episodes": episodes,  # noqa: E731
                       **({"success": r["success"]} if maze_task(env) else {})}
@@ -67,6 +68,8 @@ def main(argv=None) -> dict:
     p.add_argument("--arms", nargs="+", default=list(ARMS), choices=list(ARMS))
     p.add_argument("--action-bound", type=float, default=None, help=(
         "the learner's policies act within [-b, b] (default: the env's box); e.g. the demonstrations' range"))
+    p.add_argument("--loc-bound", type=float, default=None, help=(
+        "the learner's Gaussian mean stays inside (-b, b) (before the tanh; default: unbounded)"))
     p.add_argument("--options", type=int, default=1, help="K (1: AIRL)")
     p.add_argument("--depth", type=int, default=0)
     p.add_argument("--frames", type=int, default=409_600)
@@ -78,14 +81,15 @@ def main(argv=None) -> dict:
     set_threads(1)
     result = {"command": command_line(), "commit": git_head(), "env": args.env, "seed": args.seed,
               "options": args.options, "depth": args.depth, "frames": args.frames, "action_bound": args.action_bound,
-              "arms": {}}
+              "loc_bound": args.loc_bound, "arms": {}}
     name = f"K{args.options}-d{args.depth}-s{args.seed}"
     name = name if args.env == "Ant" else f"{args.env}-{name}"  # Ant: the directory the first runs used
     name += "" if args.action_bound is None else f"-bound{args.action_bound:g}"
+    name += "" if args.loc_bound is None else f"-loc{args.loc_bound:g}"
     for arm in args.arms:
         result["arms"][arm] = run_arm(arm, env=args.env, k=args.options, depth=args.depth, frames=args.frames,
                                       seed=args.seed, run_dir=args.run_dir / name, episodes=args.episodes,
-                                      action_bound=args.action_bound)
+                                      action_bound=args.action_bound, loc_bound=args.loc_bound)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=1))  # after each arm: a stopped run keeps the first
         fin = result["arms"][arm]["final"]

@@ -359,6 +359,29 @@ def test_gaussian_fast_paths_equal_the_defaults_through_dist(distribution):
     torch.testing.assert_close(h_fast, h_slow, rtol=1e-4, atol=1e-4)
 
 
+def test_loc_bound_keeps_the_gaussian_mean_inside_and_is_torchrls_tanh_loc():
+    plain = GaussianIntraOptionPolicy(MLPEncoder(OBS), 2, ACT)
+    bounded = GaussianIntraOptionPolicy(MLPEncoder(OBS), 2, ACT, loc_bound=3.0)
+    bounded.load_state_dict(plain.state_dict())  # the same parameters: only the mean's bound differs
+    with torch.no_grad():
+        for p in plain.parameters():
+            p.mul_(40.0)  # a head whose raw means reach far past the bound
+        bounded.load_state_dict(plain.state_dict())
+    x = torch.randn(32, OBS)
+    (loc, scale), (loc_b, scale_b) = plain.params(x), bounded.params(x)
+    assert loc.abs().max() > 3.0 and loc_b.abs().max() <= 3.0  # float32: tanh rounds to 1 far out
+    torch.testing.assert_close(loc_b, 3.0 * torch.tanh(loc / 3.0))  # TorchRL's tanh_loc with upscale 3
+    torch.testing.assert_close(scale_b, scale)
+    # the fast paths still equal the distribution's
+    slow, option = _DistOnly(bounded), torch.randint(0, 2, (32,))
+    torch.manual_seed(0)
+    a, lp = bounded.sample((loc_b, scale_b), option, True)
+    torch.testing.assert_close(lp, slow.log_prob((loc_b, scale_b), option, a))
+    for bad in (0.0, -1.0, float("inf"), True):
+        with pytest.raises(ValueError, match="loc_bound must be a finite number > 0"):
+            GaussianIntraOptionPolicy(MLPEncoder(OBS), 2, ACT, loc_bound=bad)
+
+
 def test_categorical_all_options_log_prob_equals_the_default_and_a_dist_only_policy_acts():
     pi = CategoricalIntraOptionPolicy(MLPEncoder(OBS), 3, n_actions=4)
     params = pi.params(torch.randn(16, OBS))

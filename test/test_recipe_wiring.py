@@ -142,8 +142,9 @@ def test_build_oirl_bounds_the_learners_actions(tmp_path):
 
     demos = TensorDict({"observation": torch.zeros(4, 1)}, [4])
     run = build_oirl(env_name="Ant", demos=demos, num_options=1, depth=0, total_frames=2048, seed=0,
-                     run_dir=tmp_path, logger="none", progress=False, action_bound=0.3)
-    assert run["arch"]["action_bound"] == 0.3
+                     run_dir=tmp_path, logger="none", progress=False, action_bound=0.3, loc_bound=5.0)
+    assert run["arch"]["action_bound"] == 0.3 and run["arch"]["loc_bound"] == 5.0
+    assert run["actor"].intra_option_policy.module.loc_bound == 5.0
     env = run["trainer"].env_fn()
     with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
         actions = env.rollout(20, run["actor"])["action"]

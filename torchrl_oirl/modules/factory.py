@@ -88,6 +88,7 @@ def make_option_actor_critic(
     initial_termination_prob: float | None = None,
     state_dependent_scale: bool = False,
     action_bound: float | None = None,
+    loc_bound: float | None = None,
 ) -> tuple[OptionActor, OptionCritic]:
     """An :class:`OptionActor` and :class:`OptionCritic` sized from ``env``'s specs.
 
@@ -114,6 +115,9 @@ def make_option_actor_critic(
     ``action_bound=b``: the Gaussian policies act within ``[−b, b]`` (intersected with the action spec's box), a
     policy whose force is bounded below the body's (the waypoint experts' skill, ``recipes/train_expert_sac.py
     --action-bound``); ``None``: the spec's box.
+
+    ``loc_bound=b``: the Gaussian policies' mean stays inside ``(−b, b)`` (:class:`GaussianIntraOptionPolicy`; with a
+    TanhNormal, before the squashing); ``None``: unbounded.
 
     Example:
         >>> from torchrl.envs import GymEnv
@@ -167,6 +171,7 @@ def make_option_actor_critic(
             high=high.reshape(-1, act_dim)[0],
             distribution=distribution,
             state_dependent_scale=state_dependent_scale,
+            loc_bound=loc_bound,
             in_keys=obs_keys,
         )
     critic = OptionCritic(critic_trunk, num_options, in_keys=obs_keys)

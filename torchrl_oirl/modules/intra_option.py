@@ -159,9 +159,10 @@ def _tanh_normal_log_prob_pre(x: torch.Tensor, loc: torch.Tensor, scale: torch.T
 
 
 class _GaussianParams(nn.Module):
-    def __init__(self, encoder, num_options, action_dim, state_dependent_scale, init_log_std):
+    def __init__(self, encoder, num_options, action_dim, state_dependent_scale, init_log_std, loc_bound=None):
         super().__init__()
         self.state_dependent_scale = state_dependent_scale
+        self.loc_bound = loc_bound
         per_option = 2 * action_dim if state_dependent_scale else action_dim
         self.head = OptionHeadNetwork(encoder, num_options, per_option)
         self.action_dim = action_dim
@@ -169,14 +170,18 @@ class _GaussianParams(nn.Module):
             # state-independent log-std per option, as in PPO/PPOC's reference code
             self.log_std = nn.Parameter(torch.full((num_options, action_dim), float(init_log_std)))
 
+    def _bounded(self, loc: torch.Tensor) -> torch.Tensor:
+        # TorchRL's TanhNormal(tanh_loc=True, upscale=b): the pre-tanh mean stays inside (-b, b)
+        return loc if self.loc_bound is None else self.loc_bound * (loc / self.loc_bound).tanh()
+
     def forward(self, *inputs):
         out = self.head(*inputs)
         if self.state_dependent_scale:
             loc, log_std = out.chunk(2, -1)
         else:
             # clamp/exp the [K, A] parameter, then broadcast (same values as on the expanded tensor)
-            return out, self.log_std.clamp(-20.0, 2.0).exp().expand_as(out)
-        return loc, log_std.clamp(-20.0, 2.0).exp()
+            return self._bounded(out), self.log_std.clamp(-20.0, 2.0).exp().expand_as(out)
+        return self._bounded(loc), log_std.clamp(-20.0, 2.0).exp()
 
 
 class GaussianIntraOptionPolicy(IntraOptionPolicy):
@@ -186,6 +191,12 @@ class GaussianIntraOptionPolicy(IntraOptionPolicy):
     TorchRL's ``TanhNormal`` actors; ``"normal"`` is an unbounded diagonal Gaussian
     (TorchRL's ``IndependentNormal``; the env clips). Writes ``"option_loc"`` and
     ``"option_scale"`` of shape ``[..., K, action_dim]``.
+
+    ``loc_bound=b``: the mean is ``b · tanh(m / b)`` of the head's output ``m`` (TorchRL's
+    ``TanhNormal(tanh_loc=True, upscale=b)``), so a TanhNormal's pre-tanh mean stays inside ``(−b, b)``.
+    Unbounded, it can drift far past ``atanh`` of the largest action below 1 that float32 holds (7.25): the
+    actions then saturate and are scored at that clamped pre-image, where the density is tiny — a log-probability
+    that AIRL's reward ``f − log π`` pays as a bonus (``benchmarks/discriminator_terms.py``). ``None``: unbounded.
 
     Example:
         >>> from torchrl_oirl.modules import MLPEncoder, GaussianIntraOptionPolicy
@@ -210,6 +221,7 @@ class GaussianIntraOptionPolicy(IntraOptionPolicy):
         distribution: str = "tanh_normal",
         state_dependent_scale: bool = False,
         init_log_std: float = 0.0,
+        loc_bound: float | None = None,
         in_keys: NestedKey | Sequence[NestedKey] = "observation",
         out_keys: Sequence[NestedKey] = ("option_loc", "option_scale"),
     ):
@@ -218,7 +230,11 @@ class GaussianIntraOptionPolicy(IntraOptionPolicy):
             raise ValueError(f"distribution must be 'tanh_normal' or 'normal', got {distribution!r}.")
         if action_dim < 1:
             raise ValueError(f"action_dim must be >= 1, got {action_dim}.")
-        net = _GaussianParams(encoder, num_options, action_dim, state_dependent_scale, init_log_std)
+        if loc_bound is not None and not (isinstance(loc_bound, (int, float)) and not isinstance(loc_bound, bool)
+                                          and math.isfinite(loc_bound) and loc_bound > 0):
+            raise ValueError(f"loc_bound must be a finite number > 0 (None: an unbounded mean), got {loc_bound!r}.")
+        net = _GaussianParams(encoder, num_options, action_dim, state_dependent_scale, init_log_std,
+                              None if loc_bound is None else float(loc_bound))
         super().__init__(net, in_keys=as_key_list(in_keys), out_keys=list(out_keys))
         self.num_options = num_options
         self.action_dim = action_dim

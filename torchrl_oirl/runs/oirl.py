@@ -101,7 +101,7 @@ def build_oirl(*, env_name: str, demos, num_options: int, depth: int, total_fram
                lookahead_env_fn: Callable[[int], EnvBase] | None = None,
                extra_batch_hooks: Sequence[Any] = (), config: OnPolicyConfig | None = None,
                compile: bool = False, fixed_horizon: bool = False,
-               action_bound: float | None = None) -> dict[str, Any]:
+               action_bound: float | None = None, loc_bound: float | None = None) -> dict[str, Any]:
     """The pieces of one oIRL run, wired and not yet trained: ``actor``, ``critic``, ``discriminator``,
     ``trainer`` (its ``train()`` runs the whole budget, its ``step(batch)`` one iteration) and ``arch``.
 
@@ -109,7 +109,8 @@ def build_oirl(*, env_name: str, demos, num_options: int, depth: int, total_fram
     is :attr:`OnPolicyConfig.compile` of those settings; ``fixed_horizon``: the default collection and lookahead envs
     run each episode to its time limit (:func:`~torchrl_oirl.runs.common.learner_env_params`); ``action_bound``:
     the learner's Gaussian policies act within ``[−b, b]`` (:func:`~torchrl_oirl.modules.make_option_actor_critic`;
-    ``None``: the env's box); the other arguments are :func:`train_oirl`'s."""
+    ``None``: the env's box); ``loc_bound``: their mean stays inside ``(−b, b)`` (``None``: unbounded); the other
+    arguments are :func:`train_oirl`'s."""
     seed_everything(seed)  # before the networks: their initial weights come from torch's generator
     n_envs = num_envs or family_defaults(env_name).num_envs
     learner = learner_env_params(env_name, fixed_horizon)  # the learner's envs; evaluation keeps the env's own rule
@@ -117,7 +118,8 @@ def build_oirl(*, env_name: str, demos, num_options: int, depth: int, total_fram
     eval_fn = eval_env_fn or (lambda: make_training_env(env_name, num_options, num_envs=min(eval_episodes, 10)))
     lookahead_env_fn = lookahead_env_fn or (lambda n: make_env(env_name, num_envs=n, **learner))
     env = env_fn()
-    bound = {} if action_bound is None else {"action_bound": action_bound}
+    bound = {name: value for name, value in (("action_bound", action_bound), ("loc_bound", loc_bound))
+             if value is not None}
     actor, critic, arch = build_policy(env, num_options, env_name, **options.policy_kwargs(), **bound)
     disc = make_discriminator(env_name, env, num_options, actor)
     d_loss = RecursiveDiscriminatorLoss(

@@ -182,6 +182,15 @@ TABLES = {
                      # discriminator's reward -10.6 per step; results/survival_bias/): the gait table's survival
                      # bias, which on a task judged by reaching a goal leaves nothing to measure
                      "learner_fixed_horizon": True,
+                     # and act within ±0.5, the range of their demonstrations (the skill bounded to ±0.6, its
+                     # actions scaled by 0.8: |a| ≤ 0.48). Unbounded, the AIRL learner on Ant-Maze at the fixed
+                     # horizon drifted to the box's edges (62 % of its action entries at ±1 by 410k steps, policy
+                     # entropy −253 by 580k) where the expert never acts, its discriminator won through log π (D on
+                     # its transitions 0.002–0.07) and its reward fell to −18 per step; bounded, the same run kept
+                     # D at 0.80 / 0.20 and every evaluation episode upright to its 500 steps (results/survival_bias/:
+                     # benchmarks/survival_bias.py --env AntMaze --action-bound 0.5, discriminator_terms.py). A mean
+                     # bounded before the tanh instead (--loc-bound 5) collapsed as the unbounded one did
+                     "learner_action_bound": 0.5,
                      "frames": 1_024_000, "gt_frames": 300_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
@@ -204,7 +213,9 @@ def plan() -> list[dict]:
                     for method in METHODS:
                         runs.append({"table": table, "method": method, "source": source, "targets": targets,
                                      "seed": spec["seeds"][i], "frames": spec["frames"],
-                                     **({"fixed_horizon": True} if spec.get("learner_fixed_horizon") else {})})
+                                     **({"fixed_horizon": True} if spec.get("learner_fixed_horizon") else {}),
+                                     **({"action_bound": spec["learner_action_bound"]}
+                                        if spec.get("learner_action_bound") else {})})
                 if i < len(spec["gt_seeds"]) and "gt_bodies" not in spec:
                     for target in targets:
                         runs.append({"table": table, "method": "ground truth", "source": source, "targets": [target],
@@ -371,6 +382,7 @@ def run_key(run: dict) -> str:
                 f"-f{run['frames']}")
     where = run.get("body") or (run["targets"][0] if run["method"] == "ground truth" else run["source"])
     horizon = "-fixed_horizon" if run.get("fixed_horizon") else ""  # not the same run as one under the env's rule
+    horizon += f"-bound{run['action_bound']:g}" if run.get("action_bound") else ""  # nor as an unbounded learner
     return f"{run['table']}-{run['method'].replace(' ', '_')}-{where}{horizon}-s{run['seed']}-f{run['frames']}"
 
 
@@ -504,7 +516,7 @@ def train_policy(run: dict, where: Path):
     out = train_oirl(env_name=run["source"], demos=demos, num_options=k, depth=depth, total_frames=run["frames"],
                      seed=run["seed"], run_dir=where, lookahead_samples=512, eval_every=10,
                      eval_episodes=min(episodes, 10), progress=False, compile=compile,
-                     fixed_horizon=run.get("fixed_horizon", False))
+                     fixed_horizon=run.get("fixed_horizon", False), action_bound=run.get("action_bound"))
     return out["actor"], learning_curve(out["history"], "eval/return_mean"), out["arch"], out["discriminator"]
 
 
@@ -865,6 +877,8 @@ def report(args) -> None:
         state = "complete" if len(finished) == len(runs) else f"PARTIAL: {len(finished)} of {len(runs)} runs"
         horizon = (" (trained at a fixed horizon: in the learners' own envs neither a fall nor the goal ends an "
                    "episode; evaluated under the tasks' rules)" if spec.get("learner_fixed_horizon") else "")
+        if spec.get("learner_action_bound"):
+            horizon += f", the learners acting within ±{spec['learner_action_bound']:g} (their demonstrations' range)"
         lines += [f"## {table} table ({metric} on the target, direct policy transfer) — {state}", "",
                   f"Budget: {spec['frames']} steps per oIRL/AIRL run{horizon}, {spec['gt_frames']} for ground truth; "
                   f"{spec['eval_episodes']} evaluation episodes per seed.", ""]

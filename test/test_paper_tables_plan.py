@@ -124,12 +124,13 @@ def test_a_table_without_its_expert_says_how_to_make_it(tmp_path, monkeypatch):
 
 
 def test_hierarchical_learners_train_at_a_fixed_horizon(tmp_path, monkeypatch):
-    """The hierarchical table's oIRL/AIRL runs are fixed-horizon runs (their own key), and train_policy hands that
-    to train_oirl; the other tables' learners and the table's ground truth keep the env's rule."""
+    """The hierarchical table's oIRL/AIRL runs are fixed-horizon runs with their actions bounded (their own key), and
+    train_policy hands both to train_oirl; the other tables' learners and the table's ground truth keep the env's
+    rule and box."""
     runs = paper_tables.plan()
     hier = [r for r in runs if r["table"] == "hierarchical" and r["method"] in paper_tables.METHODS]
-    assert len(hier) == 18 and all(r["fixed_horizon"] for r in hier)
-    assert paper_tables.run_key(hier[0]) == "hierarchical-AIRL-AntMaze-fixed_horizon-s0-f1024000"
+    assert len(hier) == 18 and all(r["fixed_horizon"] and r["action_bound"] == 0.5 for r in hier)
+    assert paper_tables.run_key(hier[0]) == "hierarchical-AIRL-AntMaze-fixed_horizon-bound0.5-s0-f1024000"
     others = [r for r in runs if r not in hier and not paper_tables.is_reward_transfer(r)]
     assert not any(r.get("fixed_horizon") for r in others)
     assert paper_tables.run_key(next(r for r in others if r["table"] == "gait")) == "gait-AIRL-Ant-s0-f1024000"
@@ -143,10 +144,10 @@ def test_hierarchical_learners_train_at_a_fixed_horizon(tmp_path, monkeypatch):
     monkeypatch.setattr(paper_tables, "expert_demonstrations", lambda *a, **k: ("demos", {}, None, {}))
     with pytest.raises(RuntimeError, match="stop here"):
         paper_tables.train_policy(hier[0], tmp_path)
-    assert seen["fixed_horizon"] is True and seen["env_name"] == "AntMaze"
+    assert seen["fixed_horizon"] is True and seen["action_bound"] == 0.5 and seen["env_name"] == "AntMaze"
     with pytest.raises(RuntimeError, match="stop here"):
         paper_tables.train_policy(next(r for r in others if r["table"] == "gait"), tmp_path)
-    assert seen["fixed_horizon"] is False
+    assert seen["fixed_horizon"] is False and seen["action_bound"] is None
 
 
 def test_hierarchical_runs_wait_for_the_plans_own_expert_run(monkeypatch):

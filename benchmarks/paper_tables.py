@@ -185,8 +185,8 @@ TABLES = {
                      # and act within ±0.5, the range of their demonstrations (the skill bounded to ±0.6, its
                      # actions scaled by 0.8: |a| ≤ 0.48). Unbounded, the AIRL learner on Ant-Maze at the fixed
                      # horizon drifted to the box's edges (62 % of its action entries at ±1 by 410k steps, policy
-                     # entropy −253 by 580k) where the expert never acts, its discriminator won through log π (D on
-                     # its transitions 0.002–0.07) and its reward fell to −18 per step; bounded, the same run kept
+                     # entropy −475 by 740k, then NaN) where the expert never acts, its discriminator won through
+                     # log π (D on its transitions 0.002–0.07), its reward −18 per step; bounded, the same run kept
                      # D at 0.80 / 0.20 and every evaluation episode upright to its 500 steps (results/survival_bias/:
                      # benchmarks/survival_bias.py --env AntMaze --action-bound 0.5, discriminator_terms.py). A mean
                      # bounded before the tanh instead (--loc-bound 5) collapsed as the unbounded one did

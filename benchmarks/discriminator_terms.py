@@ -57,6 +57,8 @@ def main(argv=None) -> dict:
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     set_threads(1)
+    if args.options != 1:
+        raise SystemExit("--options must be 1: the expert's option is not observed, so this measures AIRL runs.")
     if not (args.run_dir / "checkpoints" / "latest.pt").is_file():
         raise SystemExit(f"No checkpoint under {args.run_dir}: pass the directory of a run that has one "
                          f"(its checkpoints/latest.pt).")
@@ -70,9 +72,7 @@ def main(argv=None) -> dict:
     loss = trainer.batch_hooks[0].loss  # the RecursiveDiscriminatorLoss the run trained its discriminator with
     actor = loss.actor
     expert = demos.clone()
-    expert_log_pi = actor.all_options_log_prob(expert, expert.get("action"))[..., 0] if args.options == 1 else None
-    if expert_log_pi is None:
-        raise SystemExit("K > 1: the expert's option is not observed; this measures AIRL runs (--options 1).")
+    expert_log_pi = actor.all_options_log_prob(expert, expert.get("action"))[..., 0]
     edge = 1.0 if args.action_bound is None else min(args.action_bound, 1.0)  # the learner's box: Ant's is ±1
     env = trainer.env_fn()
     env.set_seed(args.seed + 7)

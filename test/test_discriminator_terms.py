@@ -37,6 +37,8 @@ def test_terms_are_f_log_pi_their_difference_and_its_sigmoid():
     assert out["saturated_action_share"] == pytest.approx(4 / td.get("action").numel())
 
 
-def test_a_run_directory_without_a_checkpoint_is_refused_before_any_work(tmp_path):
+def test_a_run_directory_without_a_checkpoint_or_options_is_refused_before_any_work(tmp_path):
     with pytest.raises(SystemExit, match="No checkpoint under .*checkpoints/latest.pt"):
         discriminator_terms.main(["--env", "Ant", "--run-dir", str(tmp_path)])
+    with pytest.raises(SystemExit, match="--options must be 1"):
+        discriminator_terms.main(["--env", "Ant", "--run-dir", str(tmp_path), "--options", "2"])

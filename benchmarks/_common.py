@@ -97,6 +97,16 @@ def set_threads(n: int) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", str(n))
 
 
+def emit(result: dict, out: Path | None) -> None:
+    """Print a benchmark's JSON result and, with ``out``, write it there (its folder made)."""
+    import json
+
+    print(json.dumps(result, indent=1))
+    if out:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=1))
+
+
 def command_line() -> str:
     """The command, written to be run from the repository root."""
     import shlex

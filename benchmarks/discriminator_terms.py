@@ -10,7 +10,8 @@ trained with: those of ``benchmarks/survival_bias.py``), loads its latest checkp
 on the 50 demonstrations and on a fresh rollout of the learner in its own training envs (``--steps`` per env):
 
     .venv/bin/python benchmarks/discriminator_terms.py --env AntMaze --fixed-horizon \\
-        --run-dir runs/survival_bias/AntMaze-K1-d0-s0/fixed_horizon --out results/survival_bias/discriminator_terms_antmaze.json
+        --run-dir runs/survival_bias/AntMaze-K1-d0-s0/fixed_horizon \\
+        --out results/survival_bias/discriminator_terms_AntMaze_fixed_horizon_410k.json
 
 Writes per side the mean of ``f``, ``log π``, the logit and ``D``, and the share of action entries within 1 % of the
 learner's box's edges (±1, or ``±--action-bound``).
@@ -18,11 +19,10 @@ learner's box's edges (±1, or ``±--action-bound``).
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import torch
-from _common import command_line, git_head, set_threads
+from _common import command_line, emit, git_head, set_threads
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_oirl.runs.oirl import build_oirl, expert_demonstrations
@@ -84,10 +84,7 @@ def main(argv=None) -> dict:
            "loc_bound": args.loc_bound,
            "expert": terms(loss, expert, expert_log_pi, edge),
            "learner": terms(loss, rollout, rollout.get("action_log_prob"), edge)}
-    print(json.dumps(out, indent=1))
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(out, indent=1))
+    emit(out, args.out)
     return out
 
 

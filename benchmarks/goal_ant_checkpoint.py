@@ -16,11 +16,10 @@ corridors at speed or while pushing the block.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import torch
-from _common import command_line, git_head, set_threads
+from _common import command_line, emit, git_head, set_threads
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from torchrl_oirl.envs import innermost_env
@@ -146,10 +145,7 @@ def main(argv=None) -> dict:
         if args.where_failures:
             one_each = make_training_env(name, 1, num_envs=args.task_episodes, seed=args.seed)
             out["tasks"][name]["failures"] = where_failures(one_each, expert)
-    print(json.dumps(out, indent=1))
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(out, indent=1))
+    emit(out, args.out)
     return out
 
 

@@ -13,10 +13,10 @@ the standard, terminating Ant and target bodies. It records per arm the periodic
     .venv/bin/python benchmarks/survival_bias.py --frames 409600 --out results/survival_bias/airl_s0.json
     .venv/bin/python benchmarks/survival_bias.py --env AntMaze --frames 409600 --out results/survival_bias/airl_antmaze_s0.json
 
-``--env AntMaze`` / ``AntPush``: the same on the hierarchical table's tasks (its learners' episodes end when the
-Ant falls, or at the goal), evaluated on the task and its BigAnt / AmputatedAnt versions, where the return is the
-success rate (sparse reward 1 at the goal). The fixed-horizon arm keeps the goal's termination: with a negative
-learned reward, reaching the goal is then the one way to end an episode early.
+``--env AntMaze`` / ``AntPush``: the same on the hierarchical table's tasks (their episodes end when the Ant falls,
+or at the goal), evaluated on the task and its BigAnt / AmputatedAnt versions, where the return is the success rate
+(sparse reward 1 at the goal). There the fixed-horizon arm ends neither at a fall nor at the goal
+(:func:`~torchrl_oirl.runs.common.learner_env_params`).
 
 The demonstrations are the bundled expert's 50 (cached; on the mazes its successful episodes); every other setting
 is the gait table's (:func:`torchrl_oirl.runs.oirl.train_oirl` with ``fixed_horizon`` in the fixed-horizon arm, 512
@@ -32,6 +32,7 @@ from pathlib import Path
 from _common import ROOT, command_line, git_head, set_threads
 
 from torchrl_oirl.experts.waypoint import maze_task
+from torchrl_oirl.runs.common import learner_env_params
 from torchrl_oirl.runs.curves import learning_curve
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl
 
@@ -57,7 +58,7 @@ def run_arm(arm: str, *, env: str, k: int, depth: int, frames: int, seed: int, r
     final = {body: evaluate_on(body, out["actor"], episodes, seed=1000 + seed) for body in bodies(env)}
     cell = lambda r: {"return_mean": r["mean"], "return_std": r["std"], "episodes": episodes,  # noqa: E731
                       **({"success": r["success"]} if maze_task(env) else {})}
-    return {"learner_env": {"terminate_when_unhealthy": arm != "fixed_horizon"}, "seconds": time.time() - t0,
+    return {"learner_env": learner_env_params(env, arm == "fixed_horizon"), "seconds": time.time() - t0,
             "curves": {name: learning_curve(out["history"], key) for name, key in CURVES.items()},
             "final": {body: cell(r) for body, r in final.items()}}
 

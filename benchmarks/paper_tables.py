@@ -71,7 +71,7 @@ from run_plan import (CHECKPOINT, append_manifest, load_records, pending_runs, r
 
 from torchrl_oirl.data.demos import atomic_file
 from torchrl_oirl.experts.store import EXPERT_DIR, bundled_experts, expert_path
-from torchrl_oirl.experts.waypoint import WaypointPlanner, body_prefix, task_of
+from torchrl_oirl.experts.waypoint import WaypointPlanner, body_prefix, maze_task, task_of
 from torchrl_oirl.runs.common import policy_arch
 from torchrl_oirl.runs.curves import learning_curve, mean_curve, plot_curve_panels
 from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
@@ -392,7 +392,8 @@ PATH_EPISODES_KEPT = 2
 
 def _cell(res: dict) -> dict:
     out = {"return_mean": res["mean"], "return_std": res["std"], "episodes": res["episodes"]}
-    for key in ("success", "options", "switch_proximity"):  # success: the mazes and the Ant tasks (evaluate_on)
+    for key in ("success", "progress", "options", "switch_proximity"):  # success: the mazes and the Ant tasks,
+        # progress: Ant-Maze / Ant-Push (evaluate_on)
         if key in res:
             out[key] = res[key]
     if "option_paths" in res:  # a few episodes, to the centimetre: records stay kilobytes
@@ -724,6 +725,52 @@ def backfill_sampled(records: Path, run_dirs: list[Path]) -> None:
                                                  for env, e in record["evals_sampled"].items()))
 
 
+def backfill_progress(records: Path, run_dirs: list[Path]) -> None:
+    """Add the route progress (:func:`~torchrl_oirl.runs.oirl.evaluate_on`'s ``progress``) to the finished Ant-Maze /
+    Ant-Push learner records that lack it (written before it existed), from the run's finished checkpoint in one of
+    ``run_dirs`` (loaded, not retrained). The evaluation is the record's own (same episodes and seeds), so its
+    success and return must come out as recorded; a record whose do not is left as it is, with a message."""
+    runs = {run_key(r): r for r in plan()}
+    for path in sorted(records.glob("*.json")):
+        record = json.loads(path.read_text())
+        run = runs.get(path.stem)
+        if (run is None or "body" in run or run["method"] == "ground truth" or maze_task(run["source"]) is None
+                or all("progress" in cell for cell in record["evals"].values())):
+            continue
+        where = next((d / path.stem for d in run_dirs if (d / path.stem / CHECKPOINT).is_file()), None)
+        if where is None:
+            print(f"{path.stem}: no checkpoint under {', '.join(map(str, run_dirs))}; left as it is")
+            continue
+        evals = evaluate_run(run, train_policy(run, where)[0])
+        changed = [env for env, cell in evals.items() if (cell.get("success"), cell["return_mean"]) !=
+                   (record["evals"][env].get("success"), record["evals"][env]["return_mean"])]
+        if changed:
+            print(f"{path.stem}: the re-evaluation differs from the record on {', '.join(changed)}; left as it is")
+            continue
+        for env, cell in evals.items():
+            record["evals"][env]["progress"] = cell["progress"]
+        record["progress_commit"], record["progress_command"] = git_head(), command_line()
+        write_json_atomic(path, record)
+        print(f"{path.stem}: progress " + ", ".join(f"{env} {c['progress']:.3f}" for env, c in evals.items()))
+
+
+def _progress_lines(rows: list[dict], envs: list[str]) -> list[str]:
+    """Ant-Maze / Ant-Push: how far along the expert's route the episodes end (0: the start, 1: the goal), mean ±
+    std over seeds — what a success rate of 0 leaves unsaid."""
+    if not any("progress" in cell for r in rows for cell in r["evals"].values()):
+        return []
+    lines = ["Route progress (deterministic policy): the share of the expert's route covered at the episodes' end "
+             "(0 at the start, 1 at the goal's centre; a successful episode ends on entering the goal, at ≈ 0.9; "
+             "`WaypointPlanner.progress`), mean over episodes, then mean ± std over seeds:", "", "| method | " + " | ".join(envs) + " |", "|---|" + "---|" * len(envs)]
+    for row in ROW_NAMES[:-1]:
+        cells = []
+        for env in envs:
+            vals = [r["evals"][env]["progress"] for r in rows if r["method"] == row and "progress" in r["evals"].get(env, {})]
+            cells.append(f"{_mean_std(vals)} (n={len(vals)})")
+        lines.append(f"| {row} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
 def _mean_curves(rows: list[dict]) -> dict[str, dict]:
     """Per method, mean ± std over seeds of the rows' evaluation curves on their source (``curve_eval_return``)."""
     return {m: mean_curve([[{"frames": f, "r": v} for f, v in r.get("curve_eval_return", ())]
@@ -899,6 +946,7 @@ def report(args) -> None:
                          for src in sources]
                 lines.append(f"| {row} | " + " | ".join(cells) + " |")
             lines.append("")
+        lines += _progress_lines(rows, [env for src, ts in spec["tasks"].items() for env in (src, *ts)])
         if spec.get("reward_transfer"):
             lines += _reward_transfer_lines([r for r in records if r["table"] == table and is_reward_transfer(r)],
                                             rows, spec, targets, per_seed)
@@ -980,6 +1028,9 @@ def main(argv=None) -> None:
     p.add_argument("--backfill-sampled", nargs="+", type=Path, default=None, metavar="RUN_DIR", help=(
         "only add the sampled-policy evaluation to the maze records that lack it, from the finished "
         "checkpoints under these run directories (the default --run-dir is not searched unless given)"))
+    p.add_argument("--backfill-progress", nargs="+", type=Path, default=None, metavar="RUN_DIR", help=(
+        "only add the route progress to the Ant-Maze / Ant-Push learner records that lack it, from the finished "
+        "checkpoints under these run directories (the default --run-dir is not searched unless given)"))
     p.add_argument("--policies", type=Path, default=PAPER_POLICY_DIR, help=(
         "where the finished gait runs' policies are bundled (<source>/<run>.pt + .json; default: the package's "
         "torchrl_oirl/paper_policies, which recipes/oirl_ant.py evaluates)"))
@@ -990,6 +1041,11 @@ def main(argv=None) -> None:
     if args.backfill_sampled:
         set_threads(1)
         backfill_sampled(args.records, args.backfill_sampled)
+        report(args)
+        return
+    if args.backfill_progress:
+        set_threads(1)
+        backfill_progress(args.records, args.backfill_progress)
         report(args)
         return
     if args.one:

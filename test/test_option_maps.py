@@ -39,6 +39,7 @@ def test_ant_maze_success_and_option_paths(tmp_path):
     actor, _ = make_option_actor_critic(make_training_env("AntMaze", 2, num_envs=2, seed=0), 2)
     res = evaluate_on("AntMaze", actor, 2, seed=0, deterministic=False)
     assert res["success"] == 0.0  # a random Ant does not walk 18 m of U-maze
+    assert 0.0 <= res["progress"] < 0.1  # nor far along it
     assert "option_map" not in res and len(res["option_paths"]) == 2
     for path, trace in zip(res["option_paths"], res["option_traces"]):
         assert len(path["xy"]) == len(path["option"]) == -(-len(trace) // 5)

@@ -21,7 +21,9 @@ from torchrl_oirl.experts.waypoint import (
     is_waypoint_expert,
     load_waypoint_expert,
     maze_observation_parts,
+    progress_fn,
     pure_pursuit,
+    route_arc,
     save_waypoint_expert,
     success_fn,
     task_of,
@@ -156,6 +158,59 @@ def test_pure_pursuit_batches_and_clamps():
     out = pure_pursuit(route, torch.tensor([[[0.0, 1.0], [5.0, 0.0]], [[1.0, -3.0], [-4.0, 0.0]]]), 1.0)
     assert out.shape == (2, 2, 2)
     assert out.tolist() == [[[1.0, 0.0], [2.0, 0.0]], [[2.0, 0.0], [1.0, 0.0]]]
+
+
+def test_route_arc_is_where_pure_pursuit_starts_from():
+    route = torch.tensor([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0]], dtype=torch.float64)
+    xy = torch.rand(3, 5, 2, dtype=torch.float64) * 6 - 1
+    arc = route_arc(route, xy)
+    assert arc.shape == (3, 5) and bool((arc >= 0).all()) and bool((arc <= 8).all())
+    # the point 0 m ahead is the projection itself: its own arc is the same
+    assert torch.allclose(route_arc(route, pure_pursuit(route, xy, 0.0)), arc)
+    assert torch.allclose(route_arc(route, pure_pursuit(route, xy, 1.0)), (arc + 1.0).clamp(max=8.0))
+
+
+def test_progress_runs_from_start_to_goal_along_the_route():
+    maze = WaypointPlanner("AntMaze")
+    xy = torch.tensor([[0.0, 0.0], [-1.0, 0.5], [6.0, 0.0], [6.0, 6.0], [3.0, 6.2], [0.0, 6.0]], dtype=torch.float64)
+    assert torch.allclose(maze.progress(xy), torch.tensor([0.0, 0.0, 1 / 3, 2 / 3, 5 / 6, 1.0], dtype=torch.float64))
+    # along a follower's path: from 0 to the goal, never back; small steps forward where it cuts a corner (its
+    # projection moves on to the next leg), on Ant-Push one large one where the block counts as cleared
+    for task, structure in (("AntMaze", U_MAZE), ("AntPush", PUSH_MAZE)):
+        planner = WaypointPlanner(task)
+        path, blocks, _ = _follow(planner, structure, [0.0, 0.0], push=task == "AntPush")
+        if task == "AntPush":
+            block_xy = torch.tensor(np.stack([blocks, np.full_like(blocks, 8.0)], axis=1))
+            prog = planner.progress(torch.tensor(path[1:]), block_xy)
+        else:
+            prog = planner.progress(torch.tensor(path))
+        assert float(prog[0]) < 0.01 and float(prog[-1]) > 0.95
+        steps = prog.diff()
+        assert float(steps.min()) > -1e-9
+        if task == "AntPush":
+            cleared = int(planner.cleared(block_xy).double().argmax())
+            assert int(steps.argmax()) == cleared - 1 and 0.1 < float(steps.max()) < 0.4
+            steps = torch.cat([steps[:cleared - 1], steps[cleared:]])
+        assert float(steps.max()) < 0.1
+    with pytest.raises(ValueError, match="block's position"):
+        WaypointPlanner("AntPush").progress(torch.zeros(1, 2))
+
+
+@pytest.mark.parametrize("task,torso,block_dx,expected", [("AntMaze", (6.0, 3.0), 0.0, 0.5),
+                                                          ("AntPush", (8.0, 8.0), 0.0, 32 / 51),
+                                                          ("AntPush", (0.0, 19.0), 16.0, 1.0)])
+def test_progress_fn_reads_the_sim_state(task, torso, block_dx, expected):
+    env = make_training_env(task, 1, num_envs=2, seed=0)
+    base = env.base_env
+    state = env.reset()["sim_state"].clone()
+    at = _state_offset(base.model, mujoco.mjtState.mjSTATE_QPOS)
+    state[1, at:at + 2] = torch.tensor(torso, dtype=torch.float64)
+    if block_dx:
+        state[1, at + int(base.model.jnt_qposadr[mujoco.mj_name2id(base.model, mujoco.mjtObj.mjOBJ_JOINT, "block_x")])] = block_dx
+    out = progress_fn(env)(state)
+    assert out.shape == (2,) and float(out[0]) < 0.01 and abs(float(out[1]) - expected) < 1e-9
+    with pytest.raises(TypeError, match="No route for"):
+        progress_fn(make_training_env("AntGoal", 1, num_envs=1, seed=0))
 
 
 # ---------------------------------------------------------------- observation mapping
@@ -341,6 +396,7 @@ def test_evaluate_success_counts_episodes():
     assert res["success"].shape == (3,) and res["success_rate"] == 0.0
     assert res["lengths"].tolist() == [5, 5, 5]
     assert res["endings"] == {"success": 0, "fell": 0, "too_high": 0, "timed_out_upside_down": 0, "timed_out": 3}
+    assert res["progress"].shape == (3,) and 0.0 <= res["progress_mean"] < 0.05  # 5 steps from the start
     goal = make_training_env("AntGoal", 1, num_envs=2, seed=0, max_episode_steps=5)
     assert evaluate_success(goal, policy, 2)["success"].tolist() == [False, False]
     # the torso starts at z ≈ 0.75: above a (0.2, 0.5) healthy range the episode ends "too_high", below (0.9, 2) "fell"

@@ -170,7 +170,7 @@ class AntMazeEnv(AntEnv):
 
     def at_goal(self, qpos: np.ndarray) -> np.ndarray:
         """``[num_envs]`` bool: the torso is inside the goal cell."""
-        offset = np.abs(qpos[:, self._ant_qpos[:2]] - self.goal_center)
+        offset = np.abs(self.torso_xy(qpos) - self.goal_center)
         return (offset <= self.maze_scaling / 2).all(axis=1)
 
     def _compute_reward(self, prev_qpos, qpos, qvel, action):
@@ -256,5 +256,5 @@ class AntPushEnv(AntMazeEnv):
         return np.concatenate([super()._make_observation(qpos, qvel), self.block_xy(qpos)], axis=1)
 
     def at_goal(self, qpos: np.ndarray) -> np.ndarray:
-        distance = np.linalg.norm(qpos[:, self._ant_qpos[:2]] - self.goal_center, axis=1)
+        distance = np.linalg.norm(self.torso_xy(qpos) - self.goal_center, axis=1)
         return distance <= self.success_radius

@@ -256,9 +256,9 @@ class AntEnv(_EndsWhenUnhealthy, MujocoBatchEnv):
     def _make_observation(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         return self._ant_observation(qpos, qvel)
 
-    def torso_xy(self) -> np.ndarray:
-        """Current torso (x, y) of every env, float64 ``[num_envs, 2]``."""
-        return self._qpos[:, self._ant_qpos[:2]].copy()
+    def torso_xy(self, qpos: np.ndarray | None = None) -> np.ndarray:
+        """Torso (x, y), float64 ``[num_envs, 2]``: of every env now, or at the positions ``qpos`` (``[n, nq]``)."""
+        return (self._qpos if qpos is None else qpos)[:, self._ant_qpos[:2]].copy()
 
     def set_healthy_z_range(self, healthy_z_range: tuple[float, float], rows=None) -> None:
         """Healthy torso heights (closed) of every row (``rows=None``: the env's

@@ -76,7 +76,7 @@ from torchrl_oirl.trainers.evaluation import evaluate_policy
 __all__ = ["WaypointPlanner", "WaypointExpert", "pure_pursuit", "grid_route", "task_of", "maze_task", "body_prefix",
            "maze_observation_parts", "check_action_scale", "save_waypoint_expert", "load_waypoint_expert",
            "is_waypoint_expert", "evaluate_success", "success_fn", "ENDINGS", "MAZE_TORSO_XY", "MAZE_ANT",
-           "PUSH_BLOCK_XY", "WAYPOINT_FORMAT", "TASKS"]
+           "PUSH_BLOCK_XY", "WAYPOINT_FORMAT", "TASKS", "route_arc", "progress_fn"]
 
 TASKS = ("AntMaze", "AntPush")
 #: Torso (x, y) in an Ant-Maze / Ant-Push observation.
@@ -190,15 +190,15 @@ def _corners(points: list[np.ndarray]) -> list[np.ndarray]:
     return out
 
 
-def pure_pursuit(route: torch.Tensor, xy: torch.Tensor, lookahead: float) -> torch.Tensor:
-    """The point ``lookahead`` metres along the polyline ``route`` (``[P, 2]``) beyond the projection of
-    each ``xy`` (``[..., 2]``) on it (clamped at the route's end): ``[..., 2]``.
+def route_arc(route: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
+    """Arc length ``[...]`` (metres from the route's start) of each ``xy``'s (``[..., 2]``) projection on the
+    polyline ``route`` (``[P, 2]``): the nearest point of the route (its first segment on ties).
 
     Example:
         >>> import torch
         >>> route = torch.tensor([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0]])
-        >>> pure_pursuit(route, torch.tensor([[1.0, 0.5], [3.5, 0.0], [4.0, 3.5]]), 1.0).tolist()
-        [[2.0, 0.0], [4.0, 0.5], [4.0, 4.0]]
+        >>> route_arc(route, torch.tensor([[1.0, 0.5], [5.0, 3.0], [-2.0, 0.0]])).tolist()
+        [1.0, 7.0, 0.0]
     """
     route = route.to(xy.dtype).to(xy.device)
     a, b = route[:-1], route[1:]
@@ -210,10 +210,31 @@ def pure_pursuit(route: torch.Tensor, xy: torch.Tensor, lookahead: float) -> tor
     dist = (rel - t.unsqueeze(-1) * seg).norm(dim=-1)     # [..., S]
     k = dist.argmin(-1, keepdim=True)                     # the nearest segment (first one on ties)
     arc = start[:-1].expand_as(t).gather(-1, k) + t.gather(-1, k) * length.expand_as(t).gather(-1, k)
-    target = (arc + lookahead).clamp(max=float(start[-1]))          # [..., 1]
+    return arc.squeeze(-1)
+
+
+def pure_pursuit(route: torch.Tensor, xy: torch.Tensor, lookahead: float) -> torch.Tensor:
+    """The point ``lookahead`` metres along the polyline ``route`` (``[P, 2]``) beyond the projection of
+    each ``xy`` (``[..., 2]``) on it (clamped at the route's end): ``[..., 2]``.
+
+    Example:
+        >>> import torch
+        >>> route = torch.tensor([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0]])
+        >>> pure_pursuit(route, torch.tensor([[1.0, 0.5], [3.5, 0.0], [4.0, 3.5]]), 1.0).tolist()
+        [[2.0, 0.0], [4.0, 0.5], [4.0, 4.0]]
+    """
+    route = route.to(xy.dtype).to(xy.device)
+    a, seg = route[:-1], route[1:] - route[:-1]
+    length = seg.norm(dim=-1)
+    start = torch.cat([length.new_zeros(1), length.cumsum(0)])
+    target = (route_arc(route, xy).unsqueeze(-1) + lookahead).clamp(max=float(start[-1]))  # [..., 1]
     j = (torch.searchsorted(start.contiguous(), target.contiguous(), right=True) - 1).clamp(0, len(seg) - 1)
     frac = ((target - start[j]) / length[j].clamp_min(1e-12)).clamp(0.0, 1.0)
     return a[j.squeeze(-1)] + frac * seg[j.squeeze(-1)]
+
+
+def _route_length(route: torch.Tensor) -> float:
+    return float((route[1:] - route[:-1]).norm(dim=-1).sum())
 
 
 class WaypointPlanner:
@@ -339,6 +360,36 @@ class WaypointPlanner:
         push = pure_pursuit(self.routes["approach"], torso_xy, self.lookahead)
         after = pure_pursuit(self.routes["after"], torso_xy, self.lookahead)
         return torch.where(self.cleared(block_xy).unsqueeze(-1), after, push)
+
+    def progress(self, torso_xy: torch.Tensor, block_xy: torch.Tensor | None = None) -> torch.Tensor:
+        """The share ``[...]`` in [0, 1] of the expert's route covered by torsos at ``torso_xy`` (``[..., 2]``): the
+        arc length of the torso's projection on the route over the route's length — 0 at the start, 1 at the goal's
+        centre (an episode that succeeds ends as the torso enters the goal: ≈ 0.92 on Ant-Maze, ≈ 0.90 on Ant-Push).
+        A learner that never reaches the goal shows here how far along the way it gets (and whether at all).
+
+        Ant-Maze: the U's route (18 m at scaling 3). Ant-Push (needs ``block_xy``): until the block is cleared the
+        approach and push (32 m), then the planner's route after it (19 m, from the block's left side through its old cell
+        to the goal), as the planner follows them; the share jumps forward where the block counts as cleared (the push's
+        last metres are not walked).
+
+        Example:
+            >>> import torch
+            >>> WaypointPlanner("AntMaze").progress(torch.tensor([[0.0, 0.0], [6.0, 3.0], [0.0, 6.0]])).tolist()
+            [0.0, 0.5, 1.0]
+            >>> push = WaypointPlanner("AntPush")
+            >>> push.progress(torch.tensor([[8.0, 8.0], [0.0, 19.0]]), torch.tensor([[0.0, 8.0], [16.0, 8.0]])).tolist()
+            [0.627..., 1.0]
+        """
+        if self.task == "AntMaze":
+            route = self.routes["route"]
+            return route_arc(route, torso_xy) / _route_length(route)
+        if block_xy is None:
+            raise ValueError("The Ant-Push planner needs the block's position (block_xy).")
+        approach, after = self.routes["approach"], self.routes["after"]
+        first = _route_length(approach)
+        total = first + _route_length(after)
+        return torch.where(self.cleared(block_xy), (first + route_arc(after, torso_xy)) / total,
+                           route_arc(approach, torso_xy) / total)
 
     __call__ = waypoint
 
@@ -565,6 +616,25 @@ def success_fn(env: EnvBase) -> Callable[[torch.Tensor], torch.Tensor]:
     raise TypeError(f"No success definition for {type(base).__name__} (AntGoal, AntMaze and AntPush have one).")
 
 
+def progress_fn(env: EnvBase) -> Callable[[torch.Tensor], torch.Tensor]:
+    """``f(sim_state) -> [...]``: the share of the expert's route covered at a state of an Ant-Maze / Ant-Push env
+    (:meth:`WaypointPlanner.progress` of the env's planner, from the torso's and the block's positions)."""
+    base = innermost_env(env)
+    if not isinstance(base, AntMazeEnv):
+        raise TypeError(f"No route for {type(base).__name__} (AntMaze and AntPush have one).")
+    planner = WaypointPlanner.for_env(env)
+    at = _state_offset(base.model, mujoco.mjtState.mjSTATE_QPOS)
+    nq = base.model.nq
+
+    def progress(sim_state: torch.Tensor) -> torch.Tensor:
+        qpos = sim_state[..., at:at + nq].detach().cpu().double().numpy().reshape(-1, nq)
+        torso = torch.from_numpy(base.torso_xy(qpos))
+        block = torch.from_numpy(base.block_xy(qpos)) if isinstance(base, AntPushEnv) else None
+        return planner.progress(torso, block).reshape(sim_state.shape[:-1])
+
+    return progress
+
+
 #: How an episode of :func:`evaluate_success` ended: at its goal; before the horizon otherwise, the torso below the
 #: healthy range (fell) or above it (too high: a bounding or rearing gait lifts the Ant's torso past z = 1.0); at the
 #: horizon upside down (the torso's z-axis pointing down); at the horizon.
@@ -596,7 +666,8 @@ def evaluate_success(env: EnvBase, policy, num_episodes: int, *, deterministic: 
 
     Returns ``returns``, ``lengths`` (tensors ``[num_episodes]``), ``success`` (bool tensor),
     ``success_rate`` (float) and ``endings`` (how many episodes ended each way of :data:`ENDINGS`: where a
-    failing expert fails).
+    failing expert fails); on Ant-Maze / Ant-Push also ``progress`` (tensor: the share of the route covered at each
+    episode's end, :func:`progress_fn`) and ``progress_mean``.
     """
     if not isinstance(base := innermost_env(env), MujocoBatchEnv):
         raise TypeError(f"evaluate_success needs one of the library's MuJoCo envs, got {type(base).__name__}.")
@@ -610,7 +681,11 @@ def evaluate_success(env: EnvBase, policy, num_episodes: int, *, deterministic: 
     too_high = _torso_z(base, res["finals"]).reshape(-1) > base.healthy_z_range[1]
     masks = (success, ~success & early & ~too_high, ~success & early & too_high, ~success & ~early & flipped,
              ~success & ~early & ~flipped)
-    return {"returns": res["returns"], "lengths": res["lengths"],
-            "success": success, "success_rate": float(success.double().mean()),
-            "endings": {name: int(m.sum()) for name, m in zip(ENDINGS, masks)}}
+    out = {"returns": res["returns"], "lengths": res["lengths"],
+           "success": success, "success_rate": float(success.double().mean()),
+           "endings": {name: int(m.sum()) for name, m in zip(ENDINGS, masks)}}
+    if isinstance(base, AntMazeEnv):
+        out["progress"] = progress_fn(env)(res["finals"]).reshape(-1)
+        out["progress_mean"] = float(out["progress"].mean())
+    return out
 

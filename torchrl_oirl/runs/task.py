@@ -19,10 +19,10 @@ DEMO_SUMMARY = ("num_trajectories", "num_transitions", "expert_return_mean", "ex
 
 def cell_stats(res: dict) -> dict[str, Any]:
     """The record of one table cell from an :func:`~torchrl_oirl.runs.oirl.evaluate_on` result:
-    mean, std, episodes, returns (and success, option statistics, the MiniGrid mazes' option maps, the Ant
+    mean, std, episodes, returns (and success, route progress, option statistics, the MiniGrid mazes' option maps, the Ant
     tasks' option paths and switch proximity where present)."""
     out = {"mean": res["mean"], "std": res["std"], "episodes": res["episodes"], "returns": res["returns"]}
-    for key in ("success", "options", "option_map", "option_paths", "switch_proximity"):
+    for key in ("success", "progress", "options", "option_map", "option_paths", "switch_proximity"):
         if key in res:
             out[key] = res[key]
     return out

@@ -440,7 +440,9 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
                     "--export-composed", str(composed_dir)], check=True, cwd=ROOT)
     composed = json.loads((composed_dir / "results.json").read_text())["composed"]
     return {env: {"success": composed[env]["success_rate"], "return_mean": composed[env]["return_mean"],
-                  "episodes": composed[env]["episodes"]} for env in run["targets"]}
+                  "episodes": composed[env]["episodes"],
+                  **({"progress": composed[env]["progress_mean"]} if "progress_mean" in composed[env] else {})}
+            for env in run["targets"]}
 
 
 def skill_snapshots(where: Path) -> list[tuple[int, Path]]:
@@ -762,7 +764,7 @@ def _progress_lines(rows: list[dict], envs: list[str]) -> list[str]:
     lines = ["Route progress (deterministic policy): the share of the expert's route covered at the episodes' end "
              "(0 at the start, 1 at the goal's centre; a successful episode ends on entering the goal, at ≈ 0.9; "
              "`WaypointPlanner.progress`), mean over episodes, then mean ± std over seeds:", "", "| method | " + " | ".join(envs) + " |", "|---|" + "---|" * len(envs)]
-    for row in ROW_NAMES[:-1]:
+    for row in ROW_NAMES:  # the ground truth's on its targets
         cells = []
         for env in envs:
             vals = [r["evals"][env]["progress"] for r in rows if r["method"] == row and "progress" in r["evals"].get(env, {})]

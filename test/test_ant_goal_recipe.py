@@ -46,6 +46,7 @@ def test_exports_the_composed_experts(smoke_run, task):
     d, _, result = smoke_run
     row = result["composed"][task]
     assert row["episodes"] == 2 and row["success_rate"] == 0.0 and row["length_mean"] == 8
+    assert 0.0 <= row["progress_mean"] < 0.05  # 8 steps from the start
     meta = json.loads((d / "experts" / f"{task}.json").read_text())
     for key in ("command", "seed", "commit", "success_rate", "episodes"):
         assert key in meta, key

@@ -396,6 +396,8 @@ def _cell(res: dict) -> dict:
         # progress: Ant-Maze / Ant-Push (evaluate_on)
         if key in res:
             out[key] = res[key]
+    if "progress_episodes" in res:  # where each episode ended along the route, to the hundredth
+        out["progress_episodes"] = [round(v, 2) for v in res["progress_episodes"]]
     if "option_paths" in res:  # a few episodes, to the centimetre: records stay kilobytes
         out["option_paths"] = [{"xy": [[round(v, 2) for v in xy] for xy in ep["xy"]], "option": ep["option"]}
                                for ep in res["option_paths"][:PATH_EPISODES_KEPT]]
@@ -728,16 +730,16 @@ def backfill_sampled(records: Path, run_dirs: list[Path]) -> None:
 
 
 def backfill_progress(records: Path, run_dirs: list[Path]) -> None:
-    """Add the route progress (:func:`~torchrl_oirl.runs.oirl.evaluate_on`'s ``progress``) to the finished Ant-Maze /
-    Ant-Push learner records that lack it (written before it existed), from the run's finished checkpoint in one of
-    ``run_dirs`` (loaded, not retrained). The evaluation is the record's own (same episodes and seeds), so its
+    """Add the route progress (:func:`~torchrl_oirl.runs.oirl.evaluate_on`'s ``progress`` and ``progress_episodes``,
+    as :func:`_cell` keeps them) to the finished Ant-Maze / Ant-Push learner records that lack it (written before it
+    existed), from the run's finished checkpoint in one of ``run_dirs`` (loaded, not retrained). The evaluation is the record's own (same episodes and seeds), so its
     success and return must come out as recorded; a record whose do not is left as it is, with a message."""
     runs = {run_key(r): r for r in plan()}
     for path in sorted(records.glob("*.json")):
         record = json.loads(path.read_text())
         run = runs.get(path.stem)
         if (run is None or "body" in run or run["method"] == "ground truth" or maze_task(run["source"]) is None
-                or all("progress" in cell for cell in record["evals"].values())):
+                or all("progress_episodes" in cell for cell in record["evals"].values())):
             continue
         where = next((d / path.stem for d in run_dirs if (d / path.stem / CHECKPOINT).is_file()), None)
         if where is None:
@@ -750,7 +752,7 @@ def backfill_progress(records: Path, run_dirs: list[Path]) -> None:
             print(f"{path.stem}: the re-evaluation differs from the record on {', '.join(changed)}; left as it is")
             continue
         for env, cell in evals.items():
-            record["evals"][env]["progress"] = cell["progress"]
+            record["evals"][env].update(progress=cell["progress"], progress_episodes=cell["progress_episodes"])
         record["progress_commit"], record["progress_command"] = git_head(), command_line()
         write_json_atomic(path, record)
         print(f"{path.stem}: progress " + ", ".join(f"{env} {c['progress']:.3f}" for env, c in evals.items()))
@@ -770,6 +772,13 @@ def _progress_lines(rows: list[dict], envs: list[str]) -> list[str]:
             vals = [r["evals"][env]["progress"] for r in rows if r["method"] == row and "progress" in r["evals"].get(env, {})]
             cells.append(f"{_mean_std(vals)} (n={len(vals)})")
         lines.append(f"| {row} | " + " | ".join(cells) + " |")
+    lines += ["", "Where the episodes end along the route (per run: median, quartiles):", ""]
+    for r in rows:
+        ends = [f"{env} {statistics.median(v):.2f} ({q[0]:.2f}–{q[2]:.2f})" for env in envs
+                if len(v := r["evals"].get(env, {}).get("progress_episodes", [])) > 1
+                for q in [statistics.quantiles(v, n=4)]]
+        if ends:
+            lines.append(f"- {r['method']} seed {r['seed']}: " + ", ".join(ends))
     return lines + [""]
 
 

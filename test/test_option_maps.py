@@ -40,6 +40,7 @@ def test_ant_maze_success_and_option_paths(tmp_path):
     res = evaluate_on("AntMaze", actor, 2, seed=0, deterministic=False)
     assert res["success"] == 0.0  # a random Ant does not walk 18 m of U-maze
     assert 0.0 <= res["progress"] < 0.1  # nor far along it
+    assert len(res["progress_episodes"]) == 2 and abs(sum(res["progress_episodes"]) / 2 - res["progress"]) < 1e-12
     assert "option_map" not in res and len(res["option_paths"]) == 2
     for path, trace in zip(res["option_paths"], res["option_traces"]):
         assert len(path["xy"]) == len(path["option"]) == -(-len(trace) // 5)

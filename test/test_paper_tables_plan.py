@@ -378,7 +378,8 @@ def test_report_keeps_reward_transfer_out_of_the_direct_table(tmp_path):
 
 def test_hierarchical_records_keep_option_paths_compact_and_report_the_sub_goals(tmp_path):
     path = {"xy": [[0.123456, 0.0], [5.987654, 0.5], [6.01, 5.9]], "option": [0, 1, 1]}
-    res = {"mean": 0.0, "std": 0.0, "episodes": 100, "success": 0.5, "progress": 0.625, "returns": [0.0],
+    res = {"mean": 0.0, "std": 0.0, "episodes": 100, "success": 0.5, "progress": 0.625,
+           "progress_episodes": [0.2, 0.8, 0.9312, 0.6], "returns": [0.0],
            "option_traces": [[0, 1]], "options": {"option_share": [0.25, 0.75], "switches_per_episode": 1.0},
            "option_paths": [path] * 5,
            "switch_proximity": {"landmarks": [[6.0, 0.0], [6.0, 6.0]], "radius": 1.5, "switches": 4,
@@ -400,6 +401,8 @@ def test_hierarchical_records_keep_option_paths_compact_and_report_the_sub_goals
     assert "![hierarchical option paths](hierarchical_option_paths.png)" in text
     assert (tmp_path / "hierarchical_option_paths.png").stat().st_size > 0
     assert cell["progress"] == 0.625 and "Route progress (deterministic policy)" in text
+    assert cell["progress_episodes"] == [0.2, 0.8, 0.93, 0.6]
+    assert f"- oIRL-2 seed {run['seed']}: {run['source']} 0.70 (0.30–0.90)" in text
     progress_row = next(line for line in text.splitlines() if line.startswith("| oIRL-2 | 0.62 (n=1)"))
     assert progress_row.count("0.62 (n=1)") == len(run["targets"]) + 1
 
@@ -418,10 +421,11 @@ def test_backfill_progress_adds_it_only_where_the_re_evaluation_reproduces_the_r
         (run_dir / key / paper_tables.CHECKPOINT).write_bytes(b"")
     monkeypatch.setattr(paper_tables, "train_policy", lambda run, where: (None, [], {}, None))
     monkeypatch.setattr(paper_tables, "evaluate_run", lambda run, actor: {
-        e: dict(c, progress=0.5) for e, c in recorded.items()})
+        e: dict(c, progress=0.5, progress_episodes=[0.5] * 100) for e, c in recorded.items()})
     paper_tables.backfill_progress(records, [tmp_path / "elsewhere", run_dir])
     first, second = (json.loads((records / f"{paper_tables.run_key(r)}.json").read_text()) for r in learners)
-    assert all(c["progress"] == 0.5 for c in first["evals"].values()) and "progress_commit" in first
+    assert all(c["progress"] == 0.5 and len(c["progress_episodes"]) == 100 for c in first["evals"].values())
+    assert "progress_commit" in first
     assert not any("progress" in c for c in second["evals"].values())
     assert "differs from the record" in capsys.readouterr().out
 

@@ -184,8 +184,9 @@ def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: b
     ``success``: on the MiniGrid mazes the goal was reached (return > 0), on Ant-Maze / Ant-Push the
     episode ended with the torso in the goal (the env's own test, :func:`~torchrl_oirl.experts.waypoint.success_fn`;
     AntGoal: every goal of the episode reached). ``progress`` (Ant-Maze / Ant-Push): the mean share of the expert's
-    route covered at the episodes' ends (:func:`~torchrl_oirl.experts.waypoint.progress_fn`) — where a success rate
-    of 0 does not say whether the policy got anywhere.
+    route covered at the episodes' ends (:func:`~torchrl_oirl.experts.waypoint.progress_fn`; per episode in
+    ``progress_episodes``) — where a success rate of 0 does not say whether the policy got anywhere, or where it
+    stops.
 
     On the MiniGrid mazes with K > 1 also ``option_map``: steps per option on each cell
     (:func:`~torchrl_oirl.trainers.option_stats.option_cell_counts`) and whether switches fall within 2 cells
@@ -220,7 +221,8 @@ def evaluate_on(env_name: str, actor, episodes: int, seed: int, deterministic: b
     if judge is not None:  # Ant-Maze / Ant-Push / AntGoal: the env's own goal test at each episode's last state
         out["success"] = float(judge(res["finals"]).reshape(-1).double().mean())
     if maze_task(env_name) is not None:  # how far along the expert's route the episodes end, success or not
-        out["progress"] = float(progress_fn(env)(res["finals"]).mean())
+        progress = progress_fn(env)(res["finals"]).reshape(-1)
+        out["progress"], out["progress_episodes"] = float(progress.mean()), progress.tolist()
     if actor.num_options > 1:  # share per option, switches per episode, durations, mean β
         out["options"] = res["options"]
     if landmark is not None:

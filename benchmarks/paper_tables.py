@@ -516,13 +516,20 @@ def train_policy(run: dict, where: Path):
         actor = ground_truth_policy(run["targets"][0], total_frames=run["frames"], seed=run["seed"], run_dir=where,
                                     eval_episodes=min(episodes, 10), progress=False, compile=compile)
         return actor, [], policy_arch(run["targets"][0]), None
-    k, depth = METHODS[run["method"]]
     demos, _, _, _ = expert_demonstrations(run["source"], run["source"], 50, 0)
-    out = train_oirl(env_name=run["source"], demos=demos, num_options=k, depth=depth, total_frames=run["frames"],
-                     seed=run["seed"], run_dir=where, lookahead_samples=512, eval_every=10,
-                     eval_episodes=min(episodes, 10), progress=False, compile=compile,
-                     fixed_horizon=run.get("fixed_horizon", False), action_bound=run.get("action_bound"))
+    out = train_oirl(**oirl_settings(run), demos=demos, run_dir=where)
     return out["actor"], learning_curve(out["history"], "eval/return_mean"), out["arch"], out["discriminator"]
+
+
+def oirl_settings(run: dict) -> dict:
+    """:func:`~torchrl_oirl.runs.oirl.build_oirl`'s arguments for an oIRL/AIRL run of the plan, but ``demos`` and
+    ``run_dir`` (what the run trains with; a benchmark that rebuilds a run from its checkpoint takes them too)."""
+    k, depth = METHODS[run["method"]]
+    spec = TABLES[run["table"]]
+    return {"env_name": run["source"], "num_options": k, "depth": depth, "total_frames": run["frames"],
+            "seed": run["seed"], "lookahead_samples": 512, "eval_every": 10,
+            "eval_episodes": min(spec["eval_episodes"], 10), "progress": False, "compile": spec.get("compile", False),
+            "fixed_horizon": run.get("fixed_horizon", False), "action_bound": run.get("action_bound")}
 
 
 def bundle_policy(run: dict, actor, arch: dict, record: dict, policies: Path, discriminator=None) -> Path | None:

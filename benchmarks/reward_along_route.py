@@ -1,0 +1,134 @@
+"""The learned reward along the expert's route: where on Ant-Maze / Ant-Push does a run's discriminator pay?
+
+A learner whose episodes stop short of the goal (their route progress, ``results/RESULTS.md``) stops either because
+its learned reward stops rising there — the reward's shape — or despite a reward that keeps rising — the policy's
+search. This rebuilds an oIRL/AIRL run of the paper-table plan from its checkpoint (finished or in progress; nothing
+is trained), bins states by their route progress (:meth:`~torchrl_oirl.experts.waypoint.WaypointPlanner.progress`:
+0 at the start, 1 at the goal's centre) and reports per bin, on the expert's demonstrations (the 50 episodes the run
+learns from) and on the learner's own deterministic evaluation episodes on its source: how many states fall there,
+the mean of each head's disentangled reward ``g(s)``, of the potential ``h(s)``, and on the demonstrations of
+``f = g + γh(s') − h(s)`` (the expert's transitions):
+
+    .venv/bin/python benchmarks/reward_along_route.py \\
+        --run hierarchical-AIRL-AntMaze-fixed_horizon-bound0.5-s0-f1024000 --run-dir runs/paper_tables \\
+        --out results/hierarchical_diagnostics/reward_along_route_AIRL_AntMaze_s0.json
+
+Writes the JSON (``--out``) and a plot beside it (``.png``: ``g`` per head against route progress, both sides, with
+the learner's share of states per bin).
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import torch
+from _common import command_line, emit, git_head, set_threads
+from paper_tables import CHECKPOINT, METHODS, oirl_settings, plan, run_key
+
+from torchrl_oirl.experts.waypoint import WaypointPlanner, maze_observation_parts, maze_task
+from torchrl_oirl.runs.common import make_training_env
+from torchrl_oirl.runs.oirl import build_oirl, expert_demonstrations
+from torchrl_oirl.trainers import evaluate_policy
+
+
+def binned(progress: torch.Tensor, values: dict[str, torch.Tensor], edges: torch.Tensor) -> dict[str, list]:
+    """Per bin of ``edges`` (progress in [edges[i], edges[i+1]), the last bin closed): the state count and the mean of
+    each ``values[name]`` (``[N]`` or ``[N, K]``; ``None`` where a bin is empty)."""
+    index = torch.bucketize(progress.clamp(0.0, 1.0), edges[1:-1], right=True)
+    out: dict[str, list] = {"count": [int((index == b).sum()) for b in range(len(edges) - 1)]}
+    for name, v in values.items():
+        out[name] = [v[index == b].double().mean(0).tolist() if bool((index == b).any()) else None
+                     for b in range(len(edges) - 1)]
+    return out
+
+
+def route_progress(observation: torch.Tensor, task: str, planner: WaypointPlanner) -> torch.Tensor:
+    torso, _, block = maze_observation_parts(observation, task)
+    return planner.progress(torso.double(), None if block is None else block.double())
+
+
+def plot(path: Path, edges: torch.Tensor, result: dict, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    mids = ((edges[1:] + edges[:-1]) / 2).tolist()
+    fig, (ax, share) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    for side, style in (("expert", "-"), ("learner", "--")):
+        g = result[side]["g"]
+        for k in range(result["num_options"]):
+            pts = [(m, v[k]) for m, v in zip(mids, g) if v is not None]
+            if pts:
+                ax.plot(*zip(*pts), style, marker="o", ms=3, label=f"g, head {k}, {side}'s states")
+        total = max(sum(result[side]["count"]), 1)
+        share.plot(mids, [c / total for c in result[side]["count"]], style, label=side)
+    ax.set_ylabel("mean g(s)")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7)
+    share.set_ylabel("share of states")
+    share.set_xlabel("route progress (0 start, 1 goal's centre)")
+    share.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+@torch.no_grad()
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", required=True, help="the run's key in the paper-table plan (an Ant-Maze / Ant-Push learner)")
+    p.add_argument("--run-dir", type=Path, required=True, help="the directory of the plan's runs (<run>/checkpoints/)")
+    p.add_argument("--bins", type=int, default=20)
+    p.add_argument("--episodes", type=int, default=10, help="the learner's evaluation episodes on its source")
+    p.add_argument("--out", type=Path, default=None)
+    args = p.parse_args(argv)
+    runs = {run_key(r): r for r in plan()}
+    run = runs.get(args.run)
+    if run is None or run["method"] not in METHODS or "transfer" in run or maze_task(run["source"]) is None:
+        raise SystemExit(f"--run {args.run!r} is not an oIRL/AIRL run of the plan on Ant-Maze / Ant-Push; those are: "
+                         + ", ".join(k for k, r in runs.items() if r["method"] in METHODS and "transfer" not in r
+                                     and maze_task(r["source"]) is not None))
+    where = args.run_dir / args.run
+    if not (where / CHECKPOINT).is_file():
+        raise SystemExit(f"No checkpoint at {where / CHECKPOINT}: pass the --run-dir that holds the run's directory.")
+    if args.bins < 1 or args.episodes < 1:
+        raise SystemExit("--bins and --episodes must be positive.")
+    set_threads(1)
+    task = maze_task(run["source"])
+    planner = WaypointPlanner(task)
+    demos, *_ = expert_demonstrations(run["source"], run["source"], 50, 0)
+    built = build_oirl(**oirl_settings(run), demos=demos, run_dir=where)
+    trainer, disc, actor = built["trainer"], built["discriminator"], built["actor"]
+    trainer.resume()
+    if list(disc.in_keys) != ["observation"]:
+        raise SystemExit(f"The run's discriminator reads {disc.in_keys}; this measures discriminators of 'observation'.")
+    edges = torch.linspace(0.0, 1.0, args.bins + 1, dtype=torch.float64)
+
+    obs, next_obs = demos.get("observation"), demos.get(("next", "observation"))
+    expert = binned(route_progress(obs, task, planner), {
+        "g": disc.reward(obs), "h": disc.potential(obs),
+        "f": disc.f(obs, demos.get("action"), next_obs, demos.get(("next", "terminated")))}, edges)
+
+    env = make_training_env(run["source"], actor.num_options, num_envs=min(args.episodes, 10), seed=1000 + run["seed"])
+    with torch.random.fork_rng(devices=[]):  # the record's evaluation seed, the caller's stream left as it was
+        torch.manual_seed(1000 + run["seed"])
+        res = evaluate_policy(env, actor, args.episodes, deterministic=True, trace_key="observation")
+    env.close()
+    states = torch.cat(res["key_traces"])
+    learner = binned(route_progress(states, task, planner), {"g": disc.reward(states), "h": disc.potential(states)},
+                     edges)
+    final = torch.stack([route_progress(t[-1:], task, planner)[0] for t in res["key_traces"]])
+    out = {"command": command_line(), "commit": git_head(), "run": args.run, "frames_done": trainer.frames,
+           "num_options": actor.num_options, "bin_edges": edges.tolist(), "expert": expert,
+           "learner": {**learner, "episodes": args.episodes, "return_mean": float(res["returns"].mean()),
+                       "last_state_progress": [round(float(v), 3) for v in final]}}
+    emit(out, args.out)
+    if args.out:
+        plot(args.out.with_suffix(".png"), edges, out,
+             f"{args.run} at {trainer.frames} steps: learned reward along the route")
+    return out
+
+
+if __name__ == "__main__":
+    main()

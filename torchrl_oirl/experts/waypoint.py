@@ -368,9 +368,9 @@ class WaypointPlanner:
         A learner that never reaches the goal shows here how far along the way it gets (and whether at all).
 
         Ant-Maze: the U's route (18 m at scaling 3). Ant-Push (needs ``block_xy``): until the block is cleared the
-        approach and push (32 m), then the planner's route after it (19 m, from the block's left side through its old cell
-        to the goal), as the planner follows them; the share jumps forward where the block counts as cleared (the push's
-        last metres are not walked).
+        approach and push (32 m), then the planner's route after it (19 m, from the block's left side through its
+        old cell to the goal), as the planner follows them; the share jumps forward where the block counts as
+        cleared (the push's last metres are not walked).
 
         Example:
             >>> import torch

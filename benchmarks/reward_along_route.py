@@ -126,7 +126,7 @@ def main(argv=None) -> dict:
     emit(out, args.out)
     if args.out:
         plot(args.out.with_suffix(".png"), edges, out,
-             f"{args.run} at {trainer.frames} steps: learned reward along the route")
+             f"{args.run}\nat {trainer.frames} steps: the learned reward along the route")
     return out
 
 

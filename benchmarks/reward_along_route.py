@@ -60,7 +60,7 @@ def plot(path: Path, edges: torch.Tensor, result: dict, title: str) -> None:
         for k in range(result["num_options"]):
             pts = [(m, v[k]) for m, v in zip(mids, g) if v is not None]
             if pts:
-                ax.plot(*zip(*pts), style, marker="o", ms=3, label=f"g, head {k}, {side}'s states")
+                ax.plot(*zip(*pts), style, color=f"C{k}", marker="o", ms=3, label=f"g, head {k}, {side}'s states")
         total = max(sum(result[side]["count"]), 1)
         share.plot(mids, [c / total for c in result[side]["count"]], style, label=side)
     ax.set_ylabel("mean g(s)")

@@ -508,17 +508,25 @@ def bundle_waypoint_experts(run: dict, where: Path, evals: dict, experts: Path |
 
 def train_policy(run: dict, where: Path):
     """Train (or resume; a finished run only loads) the policy of an oIRL/AIRL or PPO ground-truth run.
-    Returns ``(actor, learning curve, arch, discriminator)`` (``arch``: what rebuilds the actor, for
+    Returns ``(actor, curves, arch, discriminator)`` (``curves``: the record's learning curves, ``curve_eval_return``
+    and on Ant-Maze / Ant-Push ``curve_eval_progress``, see :data:`CURVES`; ``arch``: what rebuilds the actor, for
     :func:`bundle_policy`; ``discriminator``: the learned reward, ``None`` for ground truth)."""
     episodes = TABLES[run["table"]]["eval_episodes"]
     compile = TABLES[run["table"]].get("compile", False)  # the MuJoCo tables' long runs: the faster update
     if run["method"] == "ground truth":
         actor = ground_truth_policy(run["targets"][0], total_frames=run["frames"], seed=run["seed"], run_dir=where,
                                     eval_episodes=min(episodes, 10), progress=False, compile=compile)
-        return actor, [], policy_arch(run["targets"][0]), None
+        return actor, {"curve_eval_return": []}, policy_arch(run["targets"][0]), None
     demos, _, _, _ = expert_demonstrations(run["source"], run["source"], 50, 0)
     out = train_oirl(**oirl_settings(run), demos=demos, run_dir=where)
-    return out["actor"], learning_curve(out["history"], "eval/return_mean"), out["arch"], out["discriminator"]
+    curves = {name: learning_curve(out["history"], key) for name, key in CURVES.items()}
+    curves = {name: c for name, c in curves.items() if c or name == "curve_eval_return"}
+    return out["actor"], curves, out["arch"], out["discriminator"]
+
+
+CURVES = {"curve_eval_return": "eval/return_mean", "curve_eval_progress": "eval/progress"}
+"""A record's learning curves and the trainer's metric each follows (``eval/progress``: Ant-Maze / Ant-Push's route
+progress, :func:`~torchrl_oirl.runs.oirl.maze_eval_metrics`; a run resumed from before it existed has it from there)."""
 
 
 def oirl_settings(run: dict) -> dict:
@@ -620,21 +628,21 @@ def train_one(run: dict, records: Path, run_dir: Path, policies: Path = PAPER_PO
     extra, actor = {}, None
     if is_reward_transfer(run):
         evals = reward_transfer(run, where, policies)
-        curve = []
+        curves = {"curve_eval_return": []}
     elif "body" in run:  # the hierarchical table's expert and ground truth: SAC skill + planner
         evals = composed_waypoint_run(run, where, TABLES[run["table"]]["eval_episodes"])
-        curve = []
+        curves = {"curve_eval_return": []}
         selection = json.loads((where / "composed" / "results.json").read_text()).get("selection")
         if selection:  # which snapshot of the skill was chosen, and every candidate's figures
             extra["skill_selection"] = selection
         if run["method"] == "expert":
             extra["bundled"] = bundle_waypoint_experts(run, where, evals)
     else:
-        actor, curve, arch, disc = train_policy(run, where)
+        actor, curves, arch, disc = train_policy(run, where)
         evals = evaluate_run(run, actor)
         if samples_policy(run):
             extra["evals_sampled"] = evaluate_run(run, actor, deterministic=False)
-    record = {**run, "evals": evals, **extra, "curve_eval_return": curve, "seconds": time.time() - t0,
+    record = {**run, "evals": evals, **extra, **curves, "seconds": time.time() - t0,
               "compile": TABLES[run["table"]].get("compile", False),
               "commit": git_head(), "command": command_line()}
     if actor is not None:  # before the record: a record means "finished", so its bundle must exist by then
@@ -789,9 +797,9 @@ def _progress_lines(rows: list[dict], envs: list[str]) -> list[str]:
     return lines + [""]
 
 
-def _mean_curves(rows: list[dict]) -> dict[str, dict]:
-    """Per method, mean ± std over seeds of the rows' evaluation curves on their source (``curve_eval_return``)."""
-    return {m: mean_curve([[{"frames": f, "r": v} for f, v in r.get("curve_eval_return", ())]
+def _mean_curves(rows: list[dict], curve: str = "curve_eval_return") -> dict[str, dict]:
+    """Per method, mean ± std over seeds of the rows' evaluation curves on their source (``rows[i][curve]``)."""
+    return {m: mean_curve([[{"frames": f, "r": v} for f, v in r.get(curve, ())]
                            for r in rows if r["method"] == m], "r") for m in METHODS}
 
 
@@ -815,8 +823,17 @@ def _source_curves_lines(table: str, spec: dict, rows: list[dict], args) -> list
     plot_curve_panels(png, panels, "return (deterministic evaluation)",
                       f"{table} table, on the source env", refs)
     rel = png.relative_to(args.out.parent) if png.is_relative_to(args.out.parent) else png
-    return [f"Learning curves on the source (deterministic evaluation every 10 iterations, 10 episodes; mean ± std "
-            f"over the finished seeds, the bundled expert's return dashed): ![{table} curves]({rel.as_posix()})", ""]
+    lines = [f"Learning curves on the source (deterministic evaluation every 10 iterations, 10 episodes; mean ± std "
+             f"over the finished seeds, the bundled expert's return dashed): ![{table} curves]({rel.as_posix()})", ""]
+    progress = {src: _mean_curves([r for r in rows if r["source"] == src and r["method"] in METHODS],
+                                  "curve_eval_progress") for src in spec["tasks"]}
+    if any(c["frames"] for methods in progress.values() for c in methods.values()):
+        png = args.records.parent / f"{table}_progress_curves.png"
+        plot_curve_panels(png, progress, "route progress at the episodes' end", f"{table} table, on the source env", {})
+        rel = png.relative_to(args.out.parent) if png.is_relative_to(args.out.parent) else png
+        lines += [f"Route progress on the source during training (the same evaluations; runs resumed from before it "
+                  f"was logged have it from there): ![{table} progress curves]({rel.as_posix()})", ""]
+    return lines
 
 
 def _subgoal_note(cell: dict) -> str:

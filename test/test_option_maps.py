@@ -64,3 +64,18 @@ def test_ant_maze_success_and_option_paths(tmp_path):
     single, _ = make_option_actor_critic(make_training_env("AntMaze", 1, num_envs=2, seed=0), 1)
     single_res = evaluate_on("AntMaze", single, 2, seed=0)
     assert "option_paths" not in single_res and "switch_proximity" not in single_res
+
+
+def test_maze_eval_metrics_are_the_tasks_success_and_route_progress():
+    import mujoco
+
+    from torchrl_oirl.envs.mujoco_base import _state_offset
+    from torchrl_oirl.runs.oirl import maze_eval_metrics
+
+    env = make_training_env("AntMaze", 1, num_envs=2, seed=0)
+    state = env.reset()["sim_state"].clone()
+    at = _state_offset(env.base_env.model, mujoco.mjtState.mjSTATE_QPOS)
+    state[0, at:at + 2] = torch.tensor([6.0, 3.0], dtype=torch.float64)  # half-way along the U
+    state[1, at:at + 2] = torch.tensor([0.5, 6.0], dtype=torch.float64)  # in the goal cell
+    out = maze_eval_metrics(env, state)
+    assert out["success"] == 0.5 and abs(out["progress"] - (0.5 + 17.5 / 18) / 2) < 1e-9

@@ -547,3 +547,21 @@ def test_a_skill_runs_selection_snapshots_move_through_the_run_cache(tmp_path):
     paper_tables.main(["--stash", *args])
     assert not (cache / key / "snapshots").exists()
     assert (cache / key / "checkpoints" / "latest.pt").is_file()  # below the floor: kept for a longer run
+
+
+def test_a_learners_record_keeps_its_progress_curve_and_the_report_draws_it(tmp_path, monkeypatch):
+    records = tmp_path / "results" / "paper_tables" / "records"  # train_one's MANIFEST goes to results/
+    run = next(r for r in paper_tables.plan() if r["table"] == "hierarchical" and r["method"] == "AIRL")
+    curves = {"curve_eval_return": [[20480.0, 0.0]], "curve_eval_progress": [[20480.0, 0.1], [40960.0, 0.3]]}
+    monkeypatch.setattr(paper_tables, "train_policy", lambda run, where: (None, curves, {}, None))
+    cell = {"return_mean": 0.0, "return_std": 0.0, "episodes": 100, "success": 0.0, "progress": 0.3}
+    monkeypatch.setattr(paper_tables, "evaluate_run", lambda run, actor: {e: cell for e in [run["source"], *run["targets"]]})
+    monkeypatch.setattr(paper_tables, "bundle_policy", lambda *a, **k: None)
+    record = paper_tables.train_one(run, records, tmp_path / "runs")
+    assert record["curve_eval_progress"] == curves["curve_eval_progress"]
+    assert record["curve_eval_return"] == curves["curve_eval_return"]
+    assert (tmp_path / "results" / "MANIFEST").is_file()
+    out = tmp_path / "results" / "RESULTS.md"
+    paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
+    assert "![hierarchical progress curves](paper_tables/hierarchical_progress_curves.png)" in out.read_text()
+    assert (records.parent / "hierarchical_progress_curves.png").stat().st_size > 0

@@ -184,3 +184,25 @@ def test_termination_lr_gets_its_own_param_group_and_options_are_logged(tmp_path
     assert all(0 <= h["options/share_0"] <= 1 and "options/switches_per_episode" in h for h in rows)
     with pytest.raises(ValueError, match="termination_lr"):
         OnPolicyConfig(termination_lr=0.0).validate()
+
+
+def test_eval_metrics_get_each_episodes_final_entry_and_are_logged_under_eval(tmp_path):
+    seen = []
+
+    def final_angle(env, finals):  # Pendulum's observation: cos θ, sin θ, θ̇
+        seen.append(finals.shape)
+        return {"final_cos": finals[:, 0].mean()}
+
+    env_fn = lambda: make_option_env(GymEnv("Pendulum-v1"), 1)  # noqa: E731
+    actor, critic = make_option_actor_critic(env_fn(), 1)
+    config = OnPolicyConfig(total_frames=512, frames_per_batch=256, epochs=1, minibatch_size=64, eval_every=1,
+                            eval_episodes=2, checkpoint_every=1, progress=False)
+    tr = OnPolicyTrainer(env_fn=env_fn, actor=actor, critic=critic, loss=PPOCLoss(actor, critic), config=config,
+                         run_dir=tmp_path, exp_name="t", eval_metrics=final_angle, eval_final_key="observation")
+    history = tr.train()
+    evals = [h for h in history if "eval/return_mean" in h]
+    assert evals and all(-1.0 <= h["eval/final_cos"] <= 1.0 for h in evals)
+    assert seen[0] == (2, 3) and len(seen) == len(evals)
+    with pytest.raises(TypeError, match="eval_metrics must be a callable"):
+        OnPolicyTrainer(env_fn=env_fn, actor=actor, critic=critic, loss=PPOCLoss(actor, critic), config=config,
+                        run_dir=tmp_path, eval_metrics={"success": 1.0})

@@ -140,8 +140,17 @@ def build_oirl(*, env_name: str, demos, num_options: int, depth: int, total_fram
         env_fn=env_fn, eval_env_fn=eval_fn, actor=actor, critic=critic, loss=oirl, config=config,
         run_dir=run_dir, logger=logger, exp_name=Path(run_dir).name, batch_hooks=[*hooks, *extra_batch_hooks],
         collector_fn=make_collector_fn(collector, num_workers), hparams=hparams,
+        eval_metrics=maze_eval_metrics if maze_task(env_name) is not None else None,
     )
     return {"actor": actor, "critic": critic, "discriminator": disc, "trainer": trainer, "arch": arch}
+
+
+def maze_eval_metrics(env: EnvBase, finals: torch.Tensor) -> dict[str, float]:
+    """What a trainer's evaluation on Ant-Maze / Ant-Push logs beside the return (``eval/success``,
+    ``eval/progress``; :class:`~torchrl_oirl.trainers.OnPolicyTrainer`'s ``eval_metrics``): the share of the episodes
+    that ended in the goal and the mean share of the expert's route covered at their ends, from their final
+    ``sim_state`` — a learning curve that moves before the first goal is reached."""
+    return {"success": float(success_fn(env)(finals).double().mean()), "progress": float(progress_fn(env)(finals).mean())}
 
 
 def train_oirl(**kwargs) -> dict[str, Any]:

@@ -138,8 +138,12 @@ def evaluate_policy(
             ep_ret += nxt.get("reward").reshape(n).double().cpu()
             ep_len += 1
             done = nxt.get("done").reshape(n).cpu()
-            for i in (done & counting).nonzero().flatten().tolist():
-                final = nxt.get(final_key)[i].cpu() if final_key is not None else None
+            ended = (done & counting).nonzero().flatten().tolist()
+            if final_key is not None and ended:  # [n, ...] as the traces: an unbatched env's has no env dimension
+                finals = nxt.get(final_key)
+                finals = finals.reshape(n, *finals.shape[len(env.batch_size):]).cpu()
+            for i in ended:
+                final = finals[i] if final_key is not None else None
                 per_env[i].append(_Episode(float(ep_ret[i]), int(ep_len[i]), traces[i], key_traces[i], final))
                 finished[i] += 1
             for i in done.nonzero().flatten().tolist():

@@ -186,6 +186,11 @@ class OnPolicyTrainer:
             returning a TorchRL collector (default: a single-process ``Collector``);
             use it for ``MultiSyncCollector`` workers or TorchRL's Ray collector.
         hparams: extra config stored with the run (printed by recipes, sent to W&B).
+        eval_metrics: ``eval_metrics(eval_env, finals) -> {name: value}``, more figures of each evaluation, logged as
+            ``eval/<name>``; ``finals`` is ``("next", eval_final_key)`` at every evaluation episode's last step
+            (``[episodes, ...]``), e.g. the simulator state a task's own success test reads
+            (:func:`~torchrl_oirl.runs.oirl.maze_eval_metrics`: success and route progress on Ant-Maze / Ant-Push).
+        eval_final_key: the entry ``eval_metrics`` reads (``"sim_state"``).
 
     Example:
         >>> trainer = OnPolicyTrainer(env_fn=..., actor=actor, critic=critic, loss=PPOCLoss(actor, critic),
@@ -213,8 +218,14 @@ class OnPolicyTrainer:
         batch_hooks: Sequence[BatchHook] = (),
         collector_fn: Callable[..., Any] | None = None,
         hparams: dict[str, Any] | None = None,
+        eval_metrics: Callable[[EnvBase, torch.Tensor], dict[str, float]] | None = None,
+        eval_final_key: str = "sim_state",
     ):
         config.validate()
+        if eval_metrics is not None and not callable(eval_metrics):
+            raise TypeError(f"eval_metrics must be a callable (eval_env, finals) -> dict, got {type(eval_metrics).__name__}.")
+        self.eval_metrics = eval_metrics
+        self.eval_final_key = eval_final_key
         self.config = config
         self.env_fn = env_fn
         self.eval_env_fn = eval_env_fn or env_fn
@@ -437,10 +448,14 @@ class OnPolicyTrainer:
 
     def evaluate(self, env: EnvBase) -> dict[str, float]:
         self.actor.eval()
-        res = evaluate_policy(env, self.actor, self.config.eval_episodes, deterministic=True)
+        res = evaluate_policy(env, self.actor, self.config.eval_episodes, deterministic=True,
+                              final_key=self.eval_final_key if self.eval_metrics is not None else None)
         self.actor.train()
-        return {"eval/return_mean": float(res["returns"].mean()), "eval/return_std": float(res["returns"].std(unbiased=False)),
-                "eval/length_mean": float(res["lengths"].float().mean())}
+        out = {"eval/return_mean": float(res["returns"].mean()), "eval/return_std": float(res["returns"].std(unbiased=False)),
+               "eval/length_mean": float(res["lengths"].float().mean())}
+        if self.eval_metrics is not None:
+            out.update({f"eval/{name}": float(value) for name, value in self.eval_metrics(env, res["finals"]).items()})
+        return out
 
     def train(self, resume: bool = True) -> list[dict[str, float]]:
         """Run until ``config.total_frames``; resumes from the latest checkpoint when ``resume``."""

@@ -37,7 +37,7 @@ def plot_option_maps(path: str | Path, option_maps: dict[str, dict], title: str)
         counts = np.asarray(m["cell_counts"], dtype=float)  # [K, H, W]
         k, height, width = counts.shape
         visits = counts.sum(0)
-        cmap = plt.get_cmap("tab10", max(k, 2))
+        cmap = plt.get_cmap("tab10")  # its own 10 colours (resampled to k, k = 2 gave two blues)
         rgba = np.ones((height, width, 4))
         for y in range(height):
             for x in range(width):
@@ -79,7 +79,7 @@ def plot_option_paths(path: str | Path, option_paths: dict[str, list[dict]], tit
     if not panels:
         return
     k = 1 + max(max(ep["option"]) for eps in panels.values() for ep in eps if ep["option"])
-    cmap = plt.get_cmap("tab10", max(k, 2))
+    cmap = plt.get_cmap("tab10")  # its own 10 colours (resampled to k, k = 2 gave two blues)
     fig, axes = _panels(plt, len(panels), width=3.4)
     for ax, (name, episodes) in zip(axes, panels.items()):
         for x0, y0, x1, y1 in (walls or {}).get(name, ()):

@@ -76,7 +76,8 @@ from torchrl_oirl.runs.common import policy_arch
 from torchrl_oirl.runs.curves import learning_curve, mean_curve, plot_curve_panels
 from torchrl_oirl.runs.experts import MissingExpertError, resolve_experts
 from torchrl_oirl.runs.methods import GROUND_TRUTH_ROW, method_name
-from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl, train_on_learned_reward
+from torchrl_oirl.runs.oirl import (build_oirl, evaluate_on, expert_demonstrations, train_oirl,
+                                   train_on_learned_reward)
 from torchrl_oirl.runs.option_maps import plot_option_paths
 from torchrl_oirl.runs.paper_policies import PAPER_POLICY_DIR, load_paper_reward, reward_path, save_paper_policy
 from torchrl_oirl.runs.transfer import ground_truth_policy
@@ -527,6 +528,15 @@ def train_policy(run: dict, where: Path):
 CURVES = {"curve_eval_return": "eval/return_mean", "curve_eval_progress": "eval/progress"}
 """A record's learning curves and the trainer's metric each follows (``eval/progress``: Ant-Maze / Ant-Push's route
 progress, :func:`~torchrl_oirl.runs.oirl.maze_eval_metrics`; a run resumed from before it existed has it from there)."""
+
+
+def rebuild_run(run: dict, where: Path) -> tuple[dict, object]:
+    """An oIRL/AIRL run of the plan rebuilt from its latest checkpoint under ``where``, nothing trained (finished or
+    in progress): ``(build_oirl's pieces, the demonstrations)``, for benchmarks that measure a run where it stands."""
+    demos, _, _, _ = expert_demonstrations(run["source"], run["source"], 50, 0)
+    built = build_oirl(**oirl_settings(run), demos=demos, run_dir=where)
+    built["trainer"].resume()
+    return built, demos
 
 
 def oirl_settings(run: dict) -> dict:

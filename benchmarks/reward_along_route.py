@@ -23,11 +23,10 @@ from pathlib import Path
 
 import torch
 from _common import command_line, emit, git_head, set_threads
-from paper_tables import CHECKPOINT, METHODS, oirl_settings, plan, run_key
+from paper_tables import CHECKPOINT, METHODS, plan, rebuild_run, run_key
 
 from torchrl_oirl.experts.waypoint import WaypointPlanner, maze_observation_parts, maze_task
 from torchrl_oirl.runs.common import make_training_env
-from torchrl_oirl.runs.oirl import build_oirl, expert_demonstrations
 from torchrl_oirl.trainers import evaluate_policy
 
 
@@ -97,10 +96,8 @@ def main(argv=None) -> dict:
     set_threads(1)
     task = maze_task(run["source"])
     planner = WaypointPlanner(task)
-    demos, *_ = expert_demonstrations(run["source"], run["source"], 50, 0)
-    built = build_oirl(**oirl_settings(run), demos=demos, run_dir=where)
+    built, demos = rebuild_run(run, where)
     trainer, disc, actor = built["trainer"], built["discriminator"], built["actor"]
-    trainer.resume()
     if list(disc.in_keys) != ["observation"]:
         raise SystemExit(f"The run's discriminator reads {disc.in_keys}; this measures discriminators of 'observation'.")
     edges = torch.linspace(0.0, 1.0, args.bins + 1, dtype=torch.float64)

@@ -318,7 +318,8 @@ def train_on_learned_reward(*, target_env: str, discriminator, option_selector, 
                             standardize: bool = False) -> dict[str, float]:
     """Reward transfer: a fresh PPO policy on ``target_env`` trained on Σ_ω π_Ω(ω|s) g_ω(s)
     (:func:`learned_reward_env`, with ``fixed_horizon`` and ``standardize`` in the training envs only), evaluated
-    on the target's ground-truth reward with its own rule."""
+    on the target's ground-truth reward with its own rule: ``mean``, ``std``, ``episodes`` and, where the target has
+    them (:func:`evaluate_on`), ``success`` and ``progress``."""
     discriminator = discriminator.eval()
     level = (learned_reward_level(target_env, discriminator, option_selector, fixed_horizon=fixed_horizon)
              if standardize else False)  # measured once (it is seeded: a resumed run gets the same figures)
@@ -340,4 +341,5 @@ def train_on_learned_reward(*, target_env: str, discriminator, option_selector, 
     )
     trainer.train()
     res = evaluate_on(target_env, actor, eval_episodes, seed)
-    return {"mean": res["mean"], "std": res["std"], "episodes": eval_episodes}
+    return {"mean": res["mean"], "std": res["std"], "episodes": eval_episodes,
+            **{key: res[key] for key in ("success", "progress") if key in res}}

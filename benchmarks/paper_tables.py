@@ -530,6 +530,24 @@ CURVES = {"curve_eval_return": "eval/return_mean", "curve_eval_progress": "eval/
 progress, :func:`~torchrl_oirl.runs.oirl.maze_eval_metrics`; a run resumed from before it existed has it from there)."""
 
 
+def learner_run(key: str, run_dir: Path, *, mazes_only: bool = False) -> tuple[dict, Path]:
+    """``(run, its directory)`` for a benchmark's ``--run KEY --run-dir DIR``: an oIRL/AIRL run of the plan (on
+    Ant-Maze / Ant-Push with ``mazes_only``) whose directory under ``run_dir`` has a checkpoint; a clear
+    ``SystemExit`` naming the fix otherwise."""
+    def fits(r: dict) -> bool:
+        return r["method"] in METHODS and "transfer" not in r and (not mazes_only or maze_task(r["source"]) is not None)
+
+    runs = {run_key(r): r for r in plan()}
+    if key not in runs or not fits(runs[key]):
+        where = " on Ant-Maze / Ant-Push" if mazes_only else ""
+        raise SystemExit(f"--run {key!r} is not an oIRL/AIRL run of the plan{where}; those are: "
+                         + ", ".join(k for k, r in runs.items() if fits(r)))
+    where = run_dir / key
+    if not (where / CHECKPOINT).is_file():
+        raise SystemExit(f"No checkpoint at {where / CHECKPOINT}: pass the --run-dir that holds the run's directory.")
+    return runs[key], where
+
+
 def rebuild_run(run: dict, where: Path) -> tuple[dict, object]:
     """An oIRL/AIRL run of the plan rebuilt from its latest checkpoint under ``where``, nothing trained (finished or
     in progress): ``(build_oirl's pieces, the demonstrations)``, for benchmarks that measure a run where it stands."""

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import torch
 from _common import command_line, emit, git_head, set_threads
-from paper_tables import CHECKPOINT, METHODS, plan, rebuild_run, run_key
+from paper_tables import learner_run, rebuild_run
 
 from torchrl_oirl.experts.waypoint import WaypointPlanner, maze_observation_parts, maze_task
 from torchrl_oirl.runs.common import make_training_env
@@ -82,15 +82,7 @@ def main(argv=None) -> dict:
     p.add_argument("--episodes", type=int, default=10, help="the learner's evaluation episodes on its source")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
-    runs = {run_key(r): r for r in plan()}
-    run = runs.get(args.run)
-    if run is None or run["method"] not in METHODS or "transfer" in run or maze_task(run["source"]) is None:
-        raise SystemExit(f"--run {args.run!r} is not an oIRL/AIRL run of the plan on Ant-Maze / Ant-Push; those are: "
-                         + ", ".join(k for k, r in runs.items() if r["method"] in METHODS and "transfer" not in r
-                                     and maze_task(r["source"]) is not None))
-    where = args.run_dir / args.run
-    if not (where / CHECKPOINT).is_file():
-        raise SystemExit(f"No checkpoint at {where / CHECKPOINT}: pass the --run-dir that holds the run's directory.")
+    run, where = learner_run(args.run, args.run_dir, mazes_only=True)
     if args.bins < 1 or args.episodes < 1:
         raise SystemExit("--bins and --episodes must be positive.")
     set_threads(1)

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from _common import ROOT, command_line, emit, git_head, set_threads
-from paper_tables import CHECKPOINT, METHODS, plan, rebuild_run, run_key
+from paper_tables import learner_run, rebuild_run
 
 from torchrl_oirl.runs.oirl import train_on_learned_reward
 
@@ -38,14 +38,7 @@ def main(argv=None) -> dict:
     p.add_argument("--work-dir", type=Path, default=None, help="PPO's run directory (resumed from)")
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
-    runs = {run_key(r): r for r in plan()}
-    run = runs.get(args.run)
-    if run is None or run["method"] not in METHODS or "transfer" in run:
-        raise SystemExit(f"--run {args.run!r} is not an oIRL/AIRL run of the plan (see benchmarks/paper_tables.py's "
-                         f"plan; e.g. {next(k for k, r in runs.items() if r['method'] in METHODS)}).")
-    where = args.run_dir / args.run
-    if not (where / CHECKPOINT).is_file():
-        raise SystemExit(f"No checkpoint at {where / CHECKPOINT}: pass the --run-dir that holds the run's directory.")
+    run, where = learner_run(args.run, args.run_dir)
     if args.frames < 1 or args.episodes < 1:
         raise SystemExit("--frames and --episodes must be positive.")
     set_threads(1)

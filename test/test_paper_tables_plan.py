@@ -565,3 +565,17 @@ def test_a_learners_record_keeps_its_progress_curve_and_the_report_draws_it(tmp_
     paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
     assert "![hierarchical progress curves](paper_tables/hierarchical_progress_curves.png)" in out.read_text()
     assert (records.parent / "hierarchical_progress_curves.png").stat().st_size > 0
+
+
+def test_learner_run_names_the_runs_a_benchmark_takes_and_wants_their_checkpoint(tmp_path):
+    with pytest.raises(SystemExit, match="is not an oIRL/AIRL run of the plan; those are: maze-AIRL"):
+        paper_tables.learner_run("hierarchical-expert-Ant-s0-f1200000", tmp_path)
+    with pytest.raises(SystemExit, match="not an oIRL/AIRL run of the plan on Ant-Maze / Ant-Push; those are: hier"):
+        paper_tables.learner_run("gait-AIRL-Ant-s0-f1024000", tmp_path, mazes_only=True)
+    key = "hierarchical-AIRL-AntMaze-fixed_horizon-bound0.5-s0-f1024000"
+    with pytest.raises(SystemExit, match="No checkpoint at .*checkpoints/latest.pt: pass the --run-dir"):
+        paper_tables.learner_run(key, tmp_path)
+    (tmp_path / key / "checkpoints").mkdir(parents=True)
+    (tmp_path / key / "checkpoints" / "latest.pt").write_bytes(b"")
+    run, where = paper_tables.learner_run(key, tmp_path, mazes_only=True)
+    assert paper_tables.run_key(run) == key and where == tmp_path / key

@@ -35,8 +35,6 @@ def test_bad_arguments_are_refused_before_any_work(tmp_path):
     with pytest.raises(SystemExit, match="is not an oIRL/AIRL run of the plan on Ant-Maze / Ant-Push; those are: hier"):
         reward_along_route.main(["--run", "gait-AIRL-Ant-s0-f1024000", "--run-dir", str(tmp_path)])
     key = "hierarchical-AIRL-AntMaze-fixed_horizon-bound0.5-s0-f1024000"
-    with pytest.raises(SystemExit, match="No checkpoint at .*checkpoints/latest.pt"):
-        reward_along_route.main(["--run", key, "--run-dir", str(tmp_path)])
     (tmp_path / key / "checkpoints").mkdir(parents=True)
     (tmp_path / key / "checkpoints" / "latest.pt").write_bytes(b"")
     with pytest.raises(SystemExit, match="--bins and --episodes must be positive"):

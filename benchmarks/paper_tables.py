@@ -751,6 +751,15 @@ def _reward_transfer_lines(rt_rows: list[dict], rows: list[dict], spec: dict, ta
     return lines + [""]
 
 
+def _finished_checkpoint(key: str, run_dirs: list[Path]) -> Path | None:
+    """The first of ``run_dirs`` that holds run ``key``'s checkpoint: that run's directory (``None``, with a message,
+    when none does) — what the backfills load a finished run from."""
+    where = next((d / key for d in run_dirs if (d / key / CHECKPOINT).is_file()), None)
+    if where is None:
+        print(f"{key}: no checkpoint under {', '.join(map(str, run_dirs))}; left as it is")
+    return where
+
+
 def backfill_sampled(records: Path, run_dirs: list[Path]) -> None:
     """Add the sampled-policy evaluation to finished records that lack it (written before it existed),
     from the run's finished checkpoint in one of ``run_dirs`` (the policy is loaded, not retrained)."""
@@ -758,9 +767,7 @@ def backfill_sampled(records: Path, run_dirs: list[Path]) -> None:
         record = json.loads(path.read_text())
         if "evals_sampled" in record or not samples_policy(record) or "body" in record:
             continue
-        where = next((d / path.stem for d in run_dirs if (d / path.stem / CHECKPOINT).is_file()), None)
-        if where is None:
-            print(f"{path.stem}: no checkpoint under {', '.join(map(str, run_dirs))}; left as it is")
+        if (where := _finished_checkpoint(path.stem, run_dirs)) is None:
             continue
         run = {k: record[k] for k in ("table", "method", "source", "targets", "seed", "frames")}
         actor = train_policy(run, where)[0]
@@ -785,9 +792,7 @@ def backfill_progress(records: Path, run_dirs: list[Path]) -> None:
         if (run is None or "body" in run or run["method"] == "ground truth" or maze_task(run["source"]) is None
                 or all("progress_episodes" in cell for cell in record["evals"].values())):
             continue
-        where = next((d / path.stem for d in run_dirs if (d / path.stem / CHECKPOINT).is_file()), None)
-        if where is None:
-            print(f"{path.stem}: no checkpoint under {', '.join(map(str, run_dirs))}; left as it is")
+        if (where := _finished_checkpoint(path.stem, run_dirs)) is None:
             continue
         evals = evaluate_run(run, train_policy(run, where)[0])
         changed = [env for env, cell in evals.items() if (cell.get("success"), cell["return_mean"]) !=
@@ -826,6 +831,11 @@ def _progress_lines(rows: list[dict], envs: list[str]) -> list[str]:
     return lines + [""]
 
 
+def _link(png: Path, args) -> str:
+    """``png`` as RESULTS.md links it: relative to the report's folder where it lies under it."""
+    return (png.relative_to(args.out.parent) if png.is_relative_to(args.out.parent) else png).as_posix()
+
+
 def _mean_curves(rows: list[dict], curve: str = "curve_eval_return") -> dict[str, dict]:
     """Per method, mean ± std over seeds of the rows' evaluation curves on their source (``rows[i][curve]``)."""
     return {m: mean_curve([[{"frames": f, "r": v} for f, v in r.get(curve, ())]
@@ -851,17 +861,15 @@ def _source_curves_lines(table: str, spec: dict, rows: list[dict], args) -> list
     png = args.records.parent / f"{table}_curves.png"
     plot_curve_panels(png, panels, "return (deterministic evaluation)",
                       f"{table} table, on the source env", refs)
-    rel = png.relative_to(args.out.parent) if png.is_relative_to(args.out.parent) else png
     lines = [f"Learning curves on the source (deterministic evaluation every 10 iterations, 10 episodes; mean ± std "
-             f"over the finished seeds, the bundled expert's return dashed): ![{table} curves]({rel.as_posix()})", ""]
+             f"over the finished seeds, the bundled expert's return dashed): ![{table} curves]({_link(png, args)})", ""]
     progress = {src: _mean_curves([r for r in rows if r["source"] == src and r["method"] in METHODS],
                                   "curve_eval_progress") for src in spec["tasks"]}
     if any(c["frames"] for methods in progress.values() for c in methods.values()):
         png = args.records.parent / f"{table}_progress_curves.png"
         plot_curve_panels(png, progress, "route progress at the episodes' end", f"{table} table, on the source env", {})
-        rel = png.relative_to(args.out.parent) if png.is_relative_to(args.out.parent) else png
         lines += [f"Route progress on the source during training (the same evaluations; runs resumed from before it "
-                  f"was logged have it from there): ![{table} progress curves]({rel.as_posix()})", ""]
+                  f"was logged have it from there): ![{table} progress curves]({_link(png, args)})", ""]
     return lines
 
 
@@ -900,9 +908,8 @@ def _option_paths_lines(table: str, rows: list[dict], args) -> list[str]:
     png = args.records.parent / f"{table}_option_paths.png"
     plot_option_paths(png, paths, "option along the torso's path (deterministic evaluation)",
                       {k: v for k, v in proximity.items() if v}, walls)
-    rel = png.relative_to(args.out.parent) if png.is_relative_to(args.out.parent) else png
     return [f"The option along the torso's path, the sub-goals circled (half a cell): ![{table} option paths]"
-            f"({rel.as_posix()})", ""]
+            f"({_link(png, args)})", ""]
 
 
 def _figure_section(table: str, spec: dict, records: list[dict], args, finished: int, planned: int) -> list[str]:
@@ -927,10 +934,9 @@ def _figure_section(table: str, spec: dict, records: list[dict], args, finished:
                       f"Imitation return per iteration, mean ± std over seeds — {state}", refs)
     with open(args.records.parent / f"{table}_per_seed.csv", "w", newline="") as f:
         csv.writer(f).writerows([["table", "method", "env", "seed", "policy", "return"], *per_seed])
-    rel = png.relative_to(args.out.parent) if png.is_relative_to(args.out.parent) else png
     return [f"## {table} figure (imitation return per iteration) — {state}", "",
             f"Budget: {spec['frames']} steps per run, evaluated every 10 iterations ({spec['eval_episodes']} "
-            f"deterministic episodes); Ant: the gait table's source runs. ![{table}]({rel.as_posix()})", "",
+            f"deterministic episodes); Ant: the gait table's source runs. ![{table}]({_link(png, args)})", "",
             "Final return on the training env (deterministic policy; the bundled expert's final evaluation "
             "beside it):", "",
             "| env | " + " | ".join(METHODS) + " | expert |", "|---|" + "---|" * (len(METHODS) + 1), *finals, "",

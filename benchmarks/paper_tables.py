@@ -199,7 +199,10 @@ TABLES = {
                                "BigAntPush": (0.02, 0.46, 0.55, 0.90), "AmputatedAntPush": (0.17, 0.34, 0.41, 0.86)}},
 }
 ROW_NAMES = ("AIRL", "oIRL-2", "oIRL-4", "ground truth")
-BUNDLED_TABLES = ("gait",)  # their final policies ship with the package: recipes/oirl_ant.py evaluates them
+BUNDLED_TABLES = ("gait", "hierarchical")
+"""The tables whose oIRL/AIRL (and PPO ground-truth) runs ship their final policy and learned reward with the package
+(:func:`bundle_policy`): ``recipes/oirl_ant.py`` evaluates the gait table's; the hierarchical learners' let the
+diagnostics (``reward_along_route.py``, ``reward_retrain.py``) and reviewers measure a finished run on any machine."""
 
 
 def plan() -> list[dict]:
@@ -518,8 +521,7 @@ def train_policy(run: dict, where: Path):
         actor = ground_truth_policy(run["targets"][0], total_frames=run["frames"], seed=run["seed"], run_dir=where,
                                     eval_episodes=min(episodes, 10), progress=False, compile=compile)
         return actor, {"curve_eval_return": []}, policy_arch(run["targets"][0]), None
-    demos, _, _, _ = expert_demonstrations(run["source"], run["source"], 50, 0)
-    out = train_oirl(**oirl_settings(run), demos=demos, run_dir=where)
+    out = train_oirl(**oirl_settings(run), demos=run_demonstrations(run), run_dir=where)
     curves = {name: learning_curve(out["history"], key) for name, key in CURVES.items()}
     curves = {name: c for name, c in curves.items() if c or name == "curve_eval_return"}
     return out["actor"], curves, out["arch"], out["discriminator"]
@@ -530,10 +532,18 @@ CURVES = {"curve_eval_return": "eval/return_mean", "curve_eval_progress": "eval/
 progress, :func:`~torchrl_oirl.runs.oirl.maze_eval_metrics`; a run resumed from before it existed has it from there)."""
 
 
-def learner_run(key: str, run_dir: Path, *, mazes_only: bool = False) -> tuple[dict, Path]:
-    """``(run, its directory)`` for a benchmark's ``--run KEY --run-dir DIR``: an oIRL/AIRL run of the plan (on
-    Ant-Maze / Ant-Push with ``mazes_only``) whose directory under ``run_dir`` has a checkpoint; a clear
-    ``SystemExit`` naming the fix otherwise."""
+def run_demonstrations(run: dict):
+    """The demonstrations an oIRL/AIRL run of the plan learns from: 50 of its source's bundled expert, seed 0
+    (cached on disk)."""
+    return expert_demonstrations(run["source"], run["source"], 50, 0)[0]
+
+
+def learner_run(key: str, run_dir: Path | None = None, *, mazes_only: bool = False,
+                policies: Path = PAPER_POLICY_DIR) -> tuple[dict, Path]:
+    """``(run, where it lies)`` for a benchmark's ``--run KEY [--run-dir DIR]``: an oIRL/AIRL run of the plan (on
+    Ant-Maze / Ant-Push with ``mazes_only``) and its directory under ``run_dir`` with a checkpoint (finished or in
+    progress), or without ``run_dir`` its bundled policy (a finished run of :data:`BUNDLED_TABLES`, with its learned
+    reward beside it); a clear ``SystemExit`` naming the fix otherwise. :func:`load_learner` loads either."""
     def fits(r: dict) -> bool:
         return r["method"] in METHODS and "transfer" not in r and (not mazes_only or maze_task(r["source"]) is not None)
 
@@ -542,19 +552,31 @@ def learner_run(key: str, run_dir: Path, *, mazes_only: bool = False) -> tuple[d
         where = " on Ant-Maze / Ant-Push" if mazes_only else ""
         raise SystemExit(f"--run {key!r} is not an oIRL/AIRL run of the plan{where}; those are: "
                          + ", ".join(k for k, r in runs.items() if fits(r)))
+    if run_dir is None:
+        bundled = policies / runs[key]["source"] / f"{key}.pt"
+        if not (bundled.is_file() and reward_path(bundled).is_file()):
+            raise SystemExit(f"No bundled policy and learned reward of {key} ({bundled} and {reward_path(bundled)}; "
+                             f"finished runs of the {' and '.join(BUNDLED_TABLES)} tables bundle them): pass "
+                             f"--run-dir with the directory that holds the run's checkpoint.")
+        return runs[key], bundled
     where = run_dir / key
     if not (where / CHECKPOINT).is_file():
         raise SystemExit(f"No checkpoint at {where / CHECKPOINT}: pass the --run-dir that holds the run's directory.")
     return runs[key], where
 
 
-def rebuild_run(run: dict, where: Path) -> tuple[dict, object]:
-    """An oIRL/AIRL run of the plan rebuilt from its latest checkpoint under ``where``, nothing trained (finished or
-    in progress): ``(build_oirl's pieces, the demonstrations)``, for benchmarks that measure a run where it stands."""
-    demos, _, _, _ = expert_demonstrations(run["source"], run["source"], 50, 0)
-    built = build_oirl(**oirl_settings(run), demos=demos, run_dir=where)
-    built["trainer"].resume()
-    return built, demos
+def load_learner(run: dict, where: Path) -> dict:
+    """What a benchmark measures of the run :func:`learner_run` found at ``where``, nothing trained: ``actor``,
+    ``discriminator`` (eval mode), ``frames`` (the checkpoint's; a bundled run's budget) and ``loaded_from``
+    (``"checkpoint <dir>"`` or ``"bundle <file>"``)."""
+    if where.suffix == ".pt":
+        actor, disc = load_paper_reward(where)
+        return {"actor": actor, "discriminator": disc, "frames": int(json.loads(where.with_suffix(".json").read_text())
+                                                                     ["frames"]), "loaded_from": f"bundle {where}"}
+    built = build_oirl(**oirl_settings(run), demos=run_demonstrations(run), run_dir=where)
+    built["trainer"].resume()  # the checkpoint's networks, frames and normaliser; nothing trained
+    return {"actor": built["actor"], "discriminator": built["discriminator"].eval(), "frames": built["trainer"].frames,
+            "loaded_from": f"checkpoint {where}"}
 
 
 def oirl_settings(run: dict) -> dict:
@@ -1105,7 +1127,8 @@ def main(argv=None) -> None:
         "where the finished gait runs' policies are bundled (<source>/<run>.pt + .json; default: the package's "
         "torchrl_oirl/paper_policies, which recipes/oirl_ant.py evaluates)"))
     p.add_argument("--bundle", action="store_true", help=(
-        "only bundle the finished gait runs that have no bundled policy yet, from their checkpoints under --run-dir"))
+        "only bundle the finished runs of the gait and hierarchical tables that have no bundled policy yet, from their "
+        "checkpoints under --run-dir"))
     p.add_argument("--one", default="", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.backfill_sampled:

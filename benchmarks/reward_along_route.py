@@ -13,8 +13,20 @@ the mean of each head's disentangled reward ``g(s)``, of the potential ``h(s)``,
         --run hierarchical-AIRL-AntMaze-fixed_horizon-bound0.5-s0-f1024000 --run-dir runs/paper_tables \\
         --out results/hierarchical_diagnostics/reward_along_route_AIRL_AntMaze_s0.json
 
+Without ``--run-dir`` a finished run is loaded from its bundled policy and learned reward
+(``torchrl_oirl/paper_policies/<source>/``).
+
+**Where or how?** ``g(s)`` reads the whole state: the torso's (x, y) — where on the route the Ant is — and the rest
+(its posture and velocities — how it walks; on Ant-Push also the block). The same states are scored again with
+only their torso moved to each bin's point on the route (:meth:`~torchrl_oirl.experts.waypoint.WaypointPlanner.point_at`),
+a partial-dependence split of ``g``: ``g_by_position`` (per bin: the mean over all of a side's states with their torso
+put there — what the position alone pays along the route) and ``g_by_rest`` (per bin: the mean over every position of
+that bin's states — what the rest of those states pays); ``spread`` compares how far each varies along the route
+(max − min over bins, per head) with the binned ``g`` itself. A reward that leads along the route rises in
+``g_by_position``; one that pays for the expert's gait varies in ``g_by_rest``.
+
 Writes the JSON (``--out``) and a plot beside it (``.png``: ``g`` per head against route progress, both sides, with
-the learner's share of states per bin).
+``g_by_position``, and the learner's share of states per bin).
 """
 from __future__ import annotations
 
@@ -23,9 +35,9 @@ from pathlib import Path
 
 import torch
 from _common import command_line, emit, git_head, set_threads
-from paper_tables import learner_run, rebuild_run
+from paper_tables import learner_run, load_learner, run_demonstrations
 
-from torchrl_oirl.experts.waypoint import WaypointPlanner, maze_observation_parts, maze_task
+from torchrl_oirl.experts.waypoint import MAZE_TORSO_XY, WaypointPlanner, maze_observation_parts, maze_task
 from torchrl_oirl.runs.common import make_training_env
 from torchrl_oirl.trainers import evaluate_policy
 
@@ -46,6 +58,31 @@ def route_progress(observation: torch.Tensor, task: str, planner: WaypointPlanne
     return planner.progress(torso.double(), None if block is None else block.double())
 
 
+def position_split(score, observation: torch.Tensor, progress: torch.Tensor, planner: WaypointPlanner,
+                   edges: torch.Tensor) -> dict[str, list]:
+    """The partial-dependence split of ``score(observation)`` (``[N]`` or ``[N, K]``) over the bins of ``edges``: each
+    state scored with its torso moved to every bin's midpoint on the route. ``g_by_position[b]``: the mean over all
+    states with the torso at bin ``b``'s point; ``g_by_rest[b]``: the mean over all points of the states whose own
+    ``progress`` falls in bin ``b`` (``None`` where none does)."""
+    points = planner.point_at((edges[1:] + edges[:-1]) / 2)  # [B, 2]
+    moved = []
+    for point in points:
+        obs = observation.clone()
+        obs[..., MAZE_TORSO_XY] = point.to(obs.dtype)
+        moved.append(score(obs).double())
+    grid = torch.stack(moved, 1)  # [N, B(, K)]: state n with its torso at bin b's point
+    return {"g_by_position": grid.mean(0).tolist(), "g_by_rest": binned(progress, {"g": grid.mean(1)}, edges)["g"]}
+
+
+def spread(values: list) -> list[float] | None:
+    """max − min over the bins that have a value, per head (``None`` when no bin has one)."""
+    present = torch.tensor([v for v in values if v is not None], dtype=torch.float64)
+    if not len(present):
+        return None
+    present = present.reshape(len(present), -1)
+    return (present.max(0).values - present.min(0).values).tolist()
+
+
 def plot(path: Path, edges: torch.Tensor, result: dict, title: str) -> None:
     import matplotlib
 
@@ -60,6 +97,9 @@ def plot(path: Path, edges: torch.Tensor, result: dict, title: str) -> None:
             pts = [(m, v[k]) for m, v in zip(mids, g) if v is not None]
             if pts:
                 ax.plot(*zip(*pts), style, color=f"C{k}", marker="o", ms=3, label=f"g, head {k}, {side}'s states")
+            if side == "expert":  # what the torso's position alone pays, over the expert's states
+                ax.plot(mids, [v[k] for v in result[side]["g_by_position"]], ":", color=f"C{k}",
+                        label=f"g by position alone, head {k}, expert's states")
         total = max(sum(result[side]["count"]), 1)
         share.plot(mids, [c / total for c in result[side]["count"]], style, label=side)
     ax.set_ylabel("mean g(s)")
@@ -77,7 +117,9 @@ def plot(path: Path, edges: torch.Tensor, result: dict, title: str) -> None:
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", required=True, help="the run's key in the paper-table plan (an Ant-Maze / Ant-Push learner)")
-    p.add_argument("--run-dir", type=Path, required=True, help="the directory of the plan's runs (<run>/checkpoints/)")
+    p.add_argument("--run-dir", type=Path, default=None, help=(
+        "the directory of the plan's runs (<run>/checkpoints/; finished or in progress); without it the run's bundled "
+        "policy and learned reward"))
     p.add_argument("--bins", type=int, default=20)
     p.add_argument("--episodes", type=int, default=10, help="the learner's evaluation episodes on its source")
     p.add_argument("--out", type=Path, default=None)
@@ -88,16 +130,19 @@ def main(argv=None) -> dict:
     set_threads(1)
     task = maze_task(run["source"])
     planner = WaypointPlanner(task)
-    built, demos = rebuild_run(run, where)
-    trainer, disc, actor = built["trainer"], built["discriminator"], built["actor"]
+    learner = load_learner(run, where)
+    disc, actor = learner["discriminator"], learner["actor"]
+    demos = run_demonstrations(run)
     if list(disc.in_keys) != ["observation"]:
         raise SystemExit(f"The run's discriminator reads {disc.in_keys}; this measures discriminators of 'observation'.")
     edges = torch.linspace(0.0, 1.0, args.bins + 1, dtype=torch.float64)
 
     obs, next_obs = demos.get("observation"), demos.get(("next", "observation"))
-    expert = binned(route_progress(obs, task, planner), {
+    progress = route_progress(obs, task, planner)
+    expert = binned(progress, {
         "g": disc.reward(obs), "h": disc.potential(obs),
         "f": disc.f(obs, demos.get("action"), next_obs, demos.get(("next", "terminated")))}, edges)
+    expert.update(position_split(disc.reward, obs, progress, planner, edges))
 
     env = make_training_env(run["source"], actor.num_options, num_envs=min(args.episodes, 10), seed=1000 + run["seed"])
     with torch.random.fork_rng(devices=[]):  # the record's evaluation seed, the caller's stream left as it was
@@ -105,17 +150,21 @@ def main(argv=None) -> dict:
         res = evaluate_policy(env, actor, args.episodes, deterministic=True, trace_key="observation")
     env.close()
     states = torch.cat(res["key_traces"])
-    learner = binned(route_progress(states, task, planner), {"g": disc.reward(states), "h": disc.potential(states)},
-                     edges)
+    progress = route_progress(states, task, planner)
+    own = binned(progress, {"g": disc.reward(states), "h": disc.potential(states)}, edges)
+    own.update(position_split(disc.reward, states, progress, planner, edges))
     final = torch.stack([route_progress(t[-1:], task, planner)[0] for t in res["key_traces"]])
-    out = {"command": command_line(), "commit": git_head(), "run": args.run, "frames_done": trainer.frames,
-           "num_options": actor.num_options, "bin_edges": edges.tolist(), "expert": expert,
-           "learner": {**learner, "episodes": args.episodes, "return_mean": float(res["returns"].mean()),
-                       "last_state_progress": [round(float(v), 3) for v in final]}}
+    out = {"command": command_line(), "commit": git_head(), "run": args.run, "frames_done": learner["frames"],
+           "loaded_from": learner["loaded_from"], "num_options": actor.num_options, "bin_edges": edges.tolist(),
+           "expert": expert,
+           "learner": {**own, "episodes": args.episodes, "return_mean": float(res["returns"].mean()),
+                       "last_state_progress": [round(float(v), 3) for v in final]},
+           "spread": {side: {name: spread(part[name]) for name in ("g", "g_by_position", "g_by_rest")}
+                      for side, part in (("expert", expert), ("learner", own))}}
     emit(out, args.out)
     if args.out:
         plot(args.out.with_suffix(".png"), edges, out,
-             f"{args.run}\nat {trainer.frames} steps: the learned reward along the route")
+             f"{args.run}\nat {learner['frames']} steps: the learned reward along the route")
     return out
 
 

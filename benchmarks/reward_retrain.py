@@ -12,7 +12,7 @@ own reward and rule (success and, on Ant-Maze / Ant-Push, route progress, over `
         --run-dir runs/paper_tables --frames 1000000 \\
         --out results/hierarchical_diagnostics/reward_retrain_AIRL_AntMaze_s0.json
 
-Resumes from ``--work-dir`` (default ``runs/reward_retrain/<run>-f<frames>-s<seed>``). A policy that gets further
+Without ``--run-dir`` a finished run is loaded from its bundled policy and learned reward. Resumes from ``--work-dir`` (default ``runs/reward_retrain/<run>-f<frames>-s<seed>``). A policy that gets further
 than the run's own says the reward leads on and the run's search stalled; one that stalls where it did says the
 reward does not lead on from there.
 """
@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from _common import ROOT, command_line, emit, git_head, set_threads
-from paper_tables import learner_run, rebuild_run
+from paper_tables import learner_run, load_learner
 
 from torchrl_oirl.runs.oirl import train_on_learned_reward
 
@@ -31,7 +31,9 @@ from torchrl_oirl.runs.oirl import train_on_learned_reward
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", required=True, help="the run's key in the paper-table plan (an oIRL/AIRL run)")
-    p.add_argument("--run-dir", type=Path, required=True, help="the directory of the plan's runs (<run>/checkpoints/)")
+    p.add_argument("--run-dir", type=Path, default=None, help=(
+        "the directory of the plan's runs (<run>/checkpoints/; finished or in progress); without it the run's bundled "
+        "policy and learned reward"))
     p.add_argument("--frames", type=int, default=1_000_000, help="PPO's budget")
     p.add_argument("--seed", type=int, default=0, help="PPO's seed")
     p.add_argument("--episodes", type=int, default=100)
@@ -42,16 +44,16 @@ def main(argv=None) -> dict:
     if args.frames < 1 or args.episodes < 1:
         raise SystemExit("--frames and --episodes must be positive.")
     set_threads(1)
-    built, _ = rebuild_run(run, where)
-    actor = built["actor"]
+    learner = load_learner(run, where)
+    actor = learner["actor"]
     work = args.work_dir or ROOT / "runs" / "reward_retrain" / f"{args.run}-f{args.frames}-s{args.seed}"
     t0 = time.time()
-    res = train_on_learned_reward(target_env=run["source"], discriminator=built["discriminator"],
+    res = train_on_learned_reward(target_env=run["source"], discriminator=learner["discriminator"],
                                   option_selector=actor.selector if actor.num_options > 1 else None,
                                   total_frames=args.frames, seed=args.seed, run_dir=work,
                                   eval_episodes=args.episodes, progress=False, fixed_horizon=True, standardize=True)
     out = {"command": command_line(), "commit": git_head(), "run": args.run,
-           "reward_from_frames": built["trainer"].frames, "ppo_frames": args.frames, "ppo_seed": args.seed,
+           "reward_from_frames": learner["frames"], "loaded_from": learner["loaded_from"], "ppo_frames": args.frames, "ppo_seed": args.seed,
            "env": run["source"], "fixed_horizon": True, "standardize": True, "seconds": round(time.time() - t0, 1),
            "result": res}
     emit(out, args.out)

@@ -55,7 +55,7 @@ def test_driver_bundles_and_the_main_job_reads_back(tmp_path):
     gt = {"table": "gait", "method": "ground truth", "source": ENV, "targets": [ENV], "seed": 0, "frames": 4096}
     paper_tables.bundle_policy(gt, _actor(1, 99)[0], _actor(1, 99)[1], _record(), tmp_path)
     maze = {"table": "maze", "method": "AIRL", "source": ENV, "targets": [ENV], "seed": 0, "frames": 2048}
-    assert paper_tables.bundle_policy(maze, *_actor(1, 5), _record(), tmp_path) is None  # only the gait table ships
+    assert paper_tables.bundle_policy(maze, *_actor(1, 5), _record(), tmp_path) is None  # the maze table's do not ship
 
     assert len(bundled_paper_policies(ENV, tmp_path)) == 5
     rows = paper_policy_rows(ENV, [ENV], episodes=3, seed=7, directory=tmp_path)
@@ -152,6 +152,28 @@ def test_learned_reward_is_bundled_beside_the_policy(tmp_path):
     gt_path = paper_tables.bundle_policy(gt, *_actor(1, 2), _record(), tmp_path)
     with pytest.raises(FileNotFoundError, match="no bundled learned reward.*--bundle"):
         load_paper_reward(gt_path)
+
+
+def test_hierarchical_learners_bundle_what_the_diagnostics_load(tmp_path):
+    """A finished hierarchical oIRL/AIRL run ships its policy and learned reward: ``paper_tables.load_learner`` (what
+    reward_along_route.py / reward_retrain.py measure without --run-dir) gives them back as they were trained."""
+    from torchrl_oirl.runs.oirl import make_discriminator
+
+    paper_tables = _paper_tables()
+    actor, arch = _actor(2, 3)
+    env = make_training_env(ENV, 2, num_envs=2, seed=0)
+    disc = make_discriminator(ENV, env, 2, actor)
+    for p in disc.parameters():
+        p.data.normal_()
+    run = {"table": "hierarchical", "method": "oIRL-2", "source": ENV, "targets": [ENV], "seed": 0, "frames": 4096}
+    path = paper_tables.bundle_policy(run, actor, arch, _record(), tmp_path, disc)
+    assert path == tmp_path / ENV / f"{paper_tables.run_key(run)}.pt"
+    learner = paper_tables.load_learner(run, path)
+    assert learner["frames"] == 4096 and learner["loaded_from"] == f"bundle {path}"
+    obs = env.reset()["observation"].float()
+    assert torch.equal(learner["discriminator"].reward(obs), disc.reward(obs))
+    for (n, a), (_, b) in zip(actor.state_dict().items(), learner["actor"].state_dict().items()):
+        assert torch.equal(a, b), n
 
 
 def test_learned_reward_env_pays_g_of_the_state_at_the_chosen_horizon():

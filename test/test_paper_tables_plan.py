@@ -579,3 +579,13 @@ def test_learner_run_names_the_runs_a_benchmark_takes_and_wants_their_checkpoint
     (tmp_path / key / "checkpoints" / "latest.pt").write_bytes(b"")
     run, where = paper_tables.learner_run(key, tmp_path, mazes_only=True)
     assert paper_tables.run_key(run) == key and where == tmp_path / key
+    # without a run directory: its bundled policy, with its learned reward beside it
+    policies = tmp_path / "policies"
+    with pytest.raises(SystemExit, match=f"No bundled policy and learned reward of {key} .*AntMaze/{key}.pt.*pass --run-dir"):
+        paper_tables.learner_run(key, policies=policies)
+    (policies / "AntMaze" / "rewards").mkdir(parents=True)
+    (policies / "AntMaze" / f"{key}.pt").write_bytes(b"")
+    with pytest.raises(SystemExit, match="No bundled policy and learned reward"):  # the policy alone is not enough
+        paper_tables.learner_run(key, policies=policies)
+    (policies / "AntMaze" / "rewards" / f"{key}.pt").write_bytes(b"")
+    assert paper_tables.learner_run(key, policies=policies) == (run, policies / "AntMaze" / f"{key}.pt")

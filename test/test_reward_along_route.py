@@ -31,6 +31,29 @@ def test_route_progress_reads_the_torso_and_the_block_from_observations():
     assert reward_along_route.route_progress(push, "AntPush", WaypointPlanner("AntPush")).tolist() == [1.0]
 
 
+def test_position_split_separates_what_the_torso_position_pays_from_the_rest():
+    planner = WaypointPlanner("AntMaze")
+    edges = torch.linspace(0.0, 1.0, 4, dtype=torch.float64)  # 3 bins: midpoints 1/6, 1/2, 5/6 of the U
+    obs = torch.zeros(4, 107, dtype=torch.float64)
+    obs[:, 5] = torch.tensor([1.0, 2.0, 3.0, 10.0])  # "the rest": one entry of the Ant's own state
+    progress = torch.tensor([0.1, 0.1, 0.5, 0.9], dtype=torch.float64)  # bins 0, 0, 1, 2
+    obs[:, :2] = planner.point_at(progress)
+
+    def score(o):  # pays the torso's y (0 on the first leg, 6 on the last) plus the Ant's entry, two heads
+        return torch.stack([o[:, 1] + o[:, 5], 2 * o[:, 5]], -1)
+
+    out = reward_along_route.position_split(score, obs, progress, planner, edges)
+    ys = planner.point_at((edges[1:] + edges[:-1]) / 2)[:, 1]  # 0, 3, 6
+    by_position = torch.tensor(out["g_by_position"], dtype=torch.float64)
+    assert torch.allclose(by_position, torch.stack([ys + 4.0, torch.full_like(ys, 8.0)], -1))  # the rest's mean: 4
+    by_rest = torch.tensor(out["g_by_rest"], dtype=torch.float64)  # per bin: the points' mean y (3) + its rest
+    assert torch.allclose(by_rest, torch.tensor([[3.0 + 1.5, 3.0], [3.0 + 3.0, 6.0], [3.0 + 10.0, 20.0]],
+                                                dtype=torch.float64))
+    assert obs[:, 1].tolist() == planner.point_at(progress)[:, 1].tolist()  # the caller's states are left as they were
+    assert reward_along_route.spread(out["g_by_position"]) == pytest.approx([6.0, 0.0])  # the torso's y: 0 to 6
+    assert reward_along_route.spread([None, [1.0], [4.0]]) == [3.0] and reward_along_route.spread([None]) is None
+
+
 def test_bad_arguments_are_refused_before_any_work(tmp_path):
     with pytest.raises(SystemExit, match="is not an oIRL/AIRL run of the plan on Ant-Maze / Ant-Push; those are: hier"):
         reward_along_route.main(["--run", "gait-AIRL-Ant-s0-f1024000", "--run-dir", str(tmp_path)])

@@ -196,6 +196,22 @@ def test_progress_runs_from_start_to_goal_along_the_route():
         WaypointPlanner("AntPush").progress(torch.zeros(1, 2))
 
 
+def test_point_at_is_the_inverse_of_progress_on_the_route():
+    shares = torch.linspace(0.0, 1.0, 41, dtype=torch.float64)
+    maze = WaypointPlanner("AntMaze")
+    assert torch.allclose(maze.progress(maze.point_at(shares)), shares)
+    assert maze.point_at(torch.tensor([-0.5, 1.5], dtype=torch.float64)).tolist() == [[0.0, 0.0], [0.0, 6.0]]
+    push = WaypointPlanner("AntPush")
+    xy = push.point_at(shares)
+    # up to the approach's share (32 of 51 m) on the approach and push, the block still in place; beyond it on the
+    # route after the block, which progress follows once the block is cleared
+    on_after = shares > 32 / 51
+    block = torch.where(on_after.unsqueeze(-1), torch.tensor([16.0, 8.0], dtype=torch.float64),
+                        torch.tensor([0.0, 8.0], dtype=torch.float64))
+    assert torch.allclose(push.progress(xy, block), shares)
+    assert xy[0].tolist() == [0.0, 0.0] and xy[-1].tolist() == push.goal.tolist()
+
+
 @pytest.mark.parametrize("task,torso,block_dx,expected", [("AntMaze", (6.0, 3.0), 0.0, 0.5),
                                                           ("AntPush", (8.0, 8.0), 0.0, 32 / 51),
                                                           ("AntPush", (0.0, 19.0), 16.0, 1.0)])

@@ -76,7 +76,7 @@ from torchrl_oirl.trainers.evaluation import evaluate_policy
 __all__ = ["WaypointPlanner", "WaypointExpert", "pure_pursuit", "grid_route", "task_of", "maze_task", "body_prefix",
            "maze_observation_parts", "check_action_scale", "save_waypoint_expert", "load_waypoint_expert",
            "is_waypoint_expert", "evaluate_success", "success_fn", "ENDINGS", "MAZE_TORSO_XY", "MAZE_ANT",
-           "PUSH_BLOCK_XY", "WAYPOINT_FORMAT", "TASKS", "route_arc", "progress_fn"]
+           "PUSH_BLOCK_XY", "WAYPOINT_FORMAT", "TASKS", "route_arc", "route_point", "progress_fn"]
 
 TASKS = ("AntMaze", "AntPush")
 #: Torso (x, y) in an Ant-Maze / Ant-Push observation.
@@ -213,6 +213,26 @@ def route_arc(route: torch.Tensor, xy: torch.Tensor) -> torch.Tensor:
     return arc.squeeze(-1)
 
 
+def route_point(route: torch.Tensor, arc: torch.Tensor) -> torch.Tensor:
+    """The point ``[..., 2]`` at arc length ``arc`` (``[...]``, metres from the start; clamped to the route's ends)
+    along the polyline ``route`` (``[P, 2]``): the inverse of :func:`route_arc` on the route itself.
+
+    Example:
+        >>> import torch
+        >>> route = torch.tensor([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0]])
+        >>> route_point(route, torch.tensor([1.0, 6.0, 9.0, -1.0])).tolist()
+        [[1.0, 0.0], [4.0, 2.0], [4.0, 4.0], [0.0, 0.0]]
+    """
+    route = route.to(arc.dtype).to(arc.device)
+    a, seg = route[:-1], route[1:] - route[:-1]
+    length = seg.norm(dim=-1)
+    start = torch.cat([length.new_zeros(1), length.cumsum(0)])
+    target = arc.clamp(0.0, float(start[-1])).unsqueeze(-1)  # [..., 1]
+    j = (torch.searchsorted(start.contiguous(), target.contiguous(), right=True) - 1).clamp(0, len(seg) - 1)
+    frac = ((target - start[j]) / length[j].clamp_min(1e-12)).clamp(0.0, 1.0)
+    return a[j.squeeze(-1)] + frac * seg[j.squeeze(-1)]
+
+
 def pure_pursuit(route: torch.Tensor, xy: torch.Tensor, lookahead: float) -> torch.Tensor:
     """The point ``lookahead`` metres along the polyline ``route`` (``[P, 2]``) beyond the projection of
     each ``xy`` (``[..., 2]``) on it (clamped at the route's end): ``[..., 2]``.
@@ -224,13 +244,7 @@ def pure_pursuit(route: torch.Tensor, xy: torch.Tensor, lookahead: float) -> tor
         [[2.0, 0.0], [4.0, 0.5], [4.0, 4.0]]
     """
     route = route.to(xy.dtype).to(xy.device)
-    a, seg = route[:-1], route[1:] - route[:-1]
-    length = seg.norm(dim=-1)
-    start = torch.cat([length.new_zeros(1), length.cumsum(0)])
-    target = (route_arc(route, xy).unsqueeze(-1) + lookahead).clamp(max=float(start[-1]))  # [..., 1]
-    j = (torch.searchsorted(start.contiguous(), target.contiguous(), right=True) - 1).clamp(0, len(seg) - 1)
-    frac = ((target - start[j]) / length[j].clamp_min(1e-12)).clamp(0.0, 1.0)
-    return a[j.squeeze(-1)] + frac * seg[j.squeeze(-1)]
+    return route_point(route, route_arc(route, xy) + lookahead)
 
 
 def _route_length(route: torch.Tensor) -> float:
@@ -390,6 +404,26 @@ class WaypointPlanner:
         total = first + _route_length(after)
         return torch.where(self.cleared(block_xy), (first + route_arc(after, torso_xy)) / total,
                            route_arc(approach, torso_xy) / total)
+
+    def point_at(self, progress: torch.Tensor) -> torch.Tensor:
+        """The torso position ``[..., 2]`` on the expert's route at route progress ``progress`` (``[...]``, clamped to
+        [0, 1]): the inverse of :meth:`progress` on the route — on Ant-Push a share up to the approach's (32 of 51 m)
+        lies on the approach and push, beyond it on the route after the block (where :meth:`progress` puts a torso
+        once the block is cleared).
+
+        Example:
+            >>> import torch
+            >>> WaypointPlanner("AntMaze").point_at(torch.tensor([0.0, 0.5, 1.0], dtype=torch.float64)).tolist()
+            [[0.0, 0.0], [6.0, 3.0], [0.0, 6.0]]
+        """
+        progress = progress.clamp(0.0, 1.0)
+        if self.task == "AntMaze":
+            route = self.routes["route"]
+            return route_point(route, progress * _route_length(route))
+        approach, after = self.routes["approach"], self.routes["after"]
+        first = _route_length(approach)
+        arc = progress * (first + _route_length(after))
+        return torch.where((arc <= first).unsqueeze(-1), route_point(approach, arc), route_point(after, arc - first))
 
     __call__ = waypoint
 

@@ -18,7 +18,8 @@ oIRL on the task with the normal Ant → run each policy on the same task with e
 (``BigAntMaze``, ``AmputatedAntMaze``, ...) → the table (``results.json``,
 ``transfer_table.{txt,csv}``, PNG plots, ``option_paths.png``: the option along the Ant's path) under
 ``--run-dir``. Rerunning resumes. The paper-table runs with seeds: ``benchmarks/paper_tables.py --tables
-hierarchical``.
+hierarchical``; their finished oIRL/AIRL policies are bundled (``torchrl_oirl/paper_policies/AntMaze/``, ``AntPush/``)
+and this recipe evaluates them beside its own rows (``--paper-policies false`` skips them).
 """
 from __future__ import annotations
 
@@ -73,7 +74,8 @@ PRESETS = {
     # the paper: 500 iterations of 2048 steps, 100 evaluation episodes, the full recursive loss
     "paper": {"total_frames": 1_024_000, "eval_episodes": 100, "lookahead_samples": 0},
     # seconds: for tests and CI
-    "smoke": {"total_frames": 2048, "num_demos": 2, "eval_episodes": 2, "lookahead_samples": 64, "options": (1, 2)},
+    "smoke": {"total_frames": 2048, "num_demos": 2, "eval_episodes": 2, "lookahead_samples": 64, "options": (1, 2),
+              "paper_policies": False},
 }
 
 

@@ -394,7 +394,9 @@ PATH_EPISODES_KEPT = 2
 """Episodes of the option along the torso's path a record keeps (Ant-Maze / Ant-Push, K > 1), for the plot."""
 
 
-def _cell(res: dict) -> dict:
+def record_cell(res: dict) -> dict:
+    """A record's evaluation cell from :func:`~torchrl_oirl.runs.oirl.evaluate_on`'s result: return mean, std and
+    episodes, and where the evaluation has them success, route progress (with each episode's), option usage."""
     out = {"return_mean": res["mean"], "return_std": res["std"], "episodes": res["episodes"]}
     for key in ("success", "progress", "options", "switch_proximity"):  # success: the mazes and the Ant tasks,
         # progress: Ant-Maze / Ant-Push (evaluate_on)
@@ -638,7 +640,7 @@ def evaluate_run(run: dict, actor, *, deterministic: bool = True) -> dict:
     """The run's policy on its source (oIRL/AIRL) and targets, ``eval_episodes`` independent episodes each."""
     envs = run["targets"] if run["method"] == "ground truth" else [run["source"], *run["targets"]]
     episodes = TABLES[run["table"]]["eval_episodes"]
-    return {env: _cell(evaluate_on(env, actor, episodes, seed=1000 + run["seed"], deterministic=deterministic))
+    return {env: record_cell(evaluate_on(env, actor, episodes, seed=1000 + run["seed"], deterministic=deterministic))
             for env in envs}
 
 

@@ -30,8 +30,8 @@ import time
 from pathlib import Path
 
 from _common import ROOT, command_line, git_head, set_threads
+from paper_tables import record_cell
 
-from torchrl_oirl.experts.waypoint import maze_task
 from torchrl_oirl.runs.common import learner_env_params
 from torchrl_oirl.runs.curves import learning_curve
 from torchrl_oirl.runs.oirl import evaluate_on, expert_demonstrations, train_oirl
@@ -56,11 +56,9 @@ def run_arm(arm: str, *, env: str, k: int, depth: int, frames: int, seed: int, r
                      compile=True, fixed_horizon=arm == "fixed_horizon", action_bound=action_bound,
                      loc_bound=loc_bound)
     final = {body: evaluate_on(body, out["actor"], episodes, seed=1000 + seed) for body in bodies(env)}
-    cell = lambda r: {"return_mean": r["mean"], "return_std": r["std"], "episodes": episodes,  # noqa: E731
-                      **({"success": r["success"]} if maze_task(env) else {})}
     return {"learner_env": learner_env_params(env, arm == "fixed_horizon"), "seconds": time.time() - t0,
             "curves": {name: learning_curve(out["history"], key) for name, key in CURVES.items()},
-            "final": {body: cell(r) for body, r in final.items()}}
+            "final": {body: record_cell(r) for body, r in final.items()}}  # the paper tables' cells
 
 
 def main(argv=None) -> dict:

@@ -384,7 +384,7 @@ def test_hierarchical_records_keep_option_paths_compact_and_report_the_sub_goals
            "option_paths": [path] * 5,
            "switch_proximity": {"landmarks": [[6.0, 0.0], [6.0, 6.0]], "radius": 1.5, "switches": 4,
                                 "near_fraction": 0.75, "uniform_fraction": 0.2}}
-    cell = paper_tables._cell(res)
+    cell = paper_tables.record_cell(res)
     assert "option_traces" not in cell and "returns" not in cell  # the record stays kilobytes
     assert len(cell["option_paths"]) == paper_tables.PATH_EPISODES_KEPT
     assert cell["option_paths"][0]["xy"] == [[0.12, 0.0], [5.99, 0.5], [6.01, 5.9]]

@@ -621,8 +621,10 @@ def bundle_finished(records: Path, run_dir: Path, policies: Path) -> list[str]:
         key = run_key(run)
         bundled = policies / run["source"] / f"{key}.pt"
         complete = bundled.is_file() and (run["method"] == "ground truth" or reward_path(bundled).is_file())
-        if (run["table"] not in BUNDLED_TABLES or is_reward_transfer(run) or not (records / f"{key}.json").is_file()
-                or complete):  # reward-transfer policies are not bundled
+        if (run["table"] not in BUNDLED_TABLES or is_reward_transfer(run) or "body" in run
+                or not (records / f"{key}.json").is_file() or complete):
+            # reward-transfer policies are not bundled; the hierarchical expert and ground truth ("body": SAC skill +
+            # planner) bundle their composed experts themselves (bundle_waypoint_experts)
             continue
         if not (run_dir / key / CHECKPOINT).is_file():
             print(f"cannot bundle {key}: no checkpoint under {run_dir / key} (its run directory is gone; rerun it "

@@ -515,6 +515,13 @@ def test_reward_transfer_has_a_ground_truth_control_at_the_same_horizon(tmp_path
     ckpt.parent.mkdir(parents=True)
     ckpt.write_bytes(b"x")  # a finished run directory: still not one to bundle
     assert paper_tables.bundle_finished(records, tmp_path / "runs", tmp_path / "policies") == []
+    # nor are the hierarchical table's composed runs (SAC skill + planner), finished with a checkpoint
+    for composed in (r for r in paper_tables.plan() if r["table"] == "hierarchical" and "body" in r):
+        (records / f"{paper_tables.run_key(composed)}.json").write_text(json.dumps({**composed, "evals": {}}))
+        ckpt = tmp_path / "runs" / paper_tables.run_key(composed) / paper_tables.CHECKPOINT
+        ckpt.parent.mkdir(parents=True)
+        ckpt.write_bytes(b"x")
+    assert paper_tables.bundle_finished(records, tmp_path / "runs", tmp_path / "policies") == []
 
 
 def test_a_skill_runs_selection_snapshots_move_through_the_run_cache(tmp_path):

@@ -23,7 +23,9 @@ a partial-dependence split of ``g``: ``g_by_position`` (per bin: the mean over a
 put there — what the position alone pays along the route) and ``g_by_rest`` (per bin: the mean over every position of
 that bin's states — what the rest of those states pays); ``spread`` compares how far each varies along the route
 (max − min over bins, per head) with the binned ``g`` itself. A reward that leads along the route rises in
-``g_by_position``; one that pays for the expert's gait varies in ``g_by_rest``.
+``g_by_position``; one that pays for the expert's gait varies in ``g_by_rest``. On Ant-Push the rest holds the block's
+(x, y) too: ``g_block_at_start`` (per bin: the mean ``g`` of that bin's states with the block put back where it starts)
+says how much of it the pushed block pays.
 
 Writes the JSON (``--out``) and a plot beside it (``.png``: ``g`` per head against route progress, both sides, with
 ``g_by_position``, and the learner's share of states per bin).
@@ -37,7 +39,8 @@ import torch
 from _common import command_line, emit, git_head, set_threads
 from paper_tables import learner_run, load_learner, run_demonstrations
 
-from torchrl_oirl.experts.waypoint import MAZE_TORSO_XY, WaypointPlanner, maze_observation_parts, maze_task
+from torchrl_oirl.experts.waypoint import (MAZE_TORSO_XY, PUSH_BLOCK_XY, WaypointPlanner, maze_observation_parts,
+                                          maze_task)
 from torchrl_oirl.runs.common import make_training_env
 from torchrl_oirl.trainers import evaluate_policy
 
@@ -72,6 +75,13 @@ def position_split(score, observation: torch.Tensor, progress: torch.Tensor, pla
         moved.append(score(obs).double())
     grid = torch.stack(moved, 1)  # [N, B(, K)]: state n with its torso at bin b's point
     return {"g_by_position": grid.mean(0).tolist(), "g_by_rest": binned(progress, {"g": grid.mean(1)}, edges)["g"]}
+
+
+def block_at_start(observation: torch.Tensor, planner: WaypointPlanner) -> torch.Tensor:
+    """Ant-Push observations (a copy) with the block back at its start cell, the rest of each state as it was."""
+    obs = observation.clone()
+    obs[..., PUSH_BLOCK_XY] = torch.as_tensor(planner.block_start, dtype=obs.dtype)
+    return obs
 
 
 def spread(values: list) -> list[float] | None:
@@ -143,6 +153,8 @@ def main(argv=None) -> dict:
         "g": disc.reward(obs), "h": disc.potential(obs),
         "f": disc.f(obs, demos.get("action"), next_obs, demos.get(("next", "terminated")))}, edges)
     expert.update(position_split(disc.reward, obs, progress, planner, edges))
+    if task == "AntPush":
+        expert["g_block_at_start"] = binned(progress, {"g": disc.reward(block_at_start(obs, planner))}, edges)["g"]
 
     env = make_training_env(run["source"], actor.num_options, num_envs=min(args.episodes, 10), seed=1000 + run["seed"])
     with torch.random.fork_rng(devices=[]):  # the record's evaluation seed, the caller's stream left as it was

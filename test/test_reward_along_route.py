@@ -54,6 +54,14 @@ def test_position_split_separates_what_the_torso_position_pays_from_the_rest():
     assert reward_along_route.spread([None, [1.0], [4.0]]) == [3.0] and reward_along_route.spread([None]) is None
 
 
+def test_block_at_start_moves_only_the_block_of_a_copy():
+    planner = WaypointPlanner("AntPush")
+    obs = torch.arange(2 * 109, dtype=torch.float64).reshape(2, 109)
+    moved = reward_along_route.block_at_start(obs, planner)
+    assert moved[:, -2:].tolist() == [planner.block_start.tolist()] * 2
+    assert torch.equal(moved[:, :-2], obs[:, :-2]) and obs[0, -1] == 108.0  # the rest, and the caller's states, kept
+
+
 def test_bad_arguments_are_refused_before_any_work(tmp_path):
     with pytest.raises(SystemExit, match="is not an oIRL/AIRL run of the plan on Ant-Maze / Ant-Push; those are: hier"):
         reward_along_route.main(["--run", "gait-AIRL-Ant-s0-f1024000", "--run-dir", str(tmp_path)])

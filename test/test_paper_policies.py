@@ -126,18 +126,25 @@ def test_bad_bundle_names_the_file_and_the_fix(tmp_path):
         bundled_paper_policies(ENV, tmp_path)
 
 
-def test_learned_reward_is_bundled_beside_the_policy(tmp_path):
+def _bundled_learner(paper_tables, table: str, seed: int, frames: int, where: Path):
+    """A K=2 learner of ``table`` on GridWorld with its discriminator off the init, bundled under ``where``:
+    ``(run, actor, discriminator, env, path)``."""
     from torchrl_oirl.runs.oirl import make_discriminator
-    from torchrl_oirl.runs.paper_policies import load_paper_reward, reward_path
 
-    paper_tables = _paper_tables()
-    actor, arch = _actor(2, 1)
+    actor, arch = _actor(2, seed)
     env = make_training_env(ENV, 2, num_envs=2, seed=0)
     disc = make_discriminator(ENV, env, 2, actor)
     for p in disc.parameters():
         p.data.normal_()
-    run = {"table": "gait", "method": "oIRL-2", "source": ENV, "targets": [ENV], "seed": 0, "frames": 2048}
-    path = paper_tables.bundle_policy(run, actor, arch, _record(), tmp_path, disc)
+    run = {"table": table, "method": "oIRL-2", "source": ENV, "targets": [ENV], "seed": 0, "frames": frames}
+    return run, actor, disc, env, paper_tables.bundle_policy(run, actor, arch, _record(), where, disc)
+
+
+def test_learned_reward_is_bundled_beside_the_policy(tmp_path):
+    from torchrl_oirl.runs.paper_policies import load_paper_reward, reward_path
+
+    paper_tables = _paper_tables()
+    run, actor, disc, env, path = _bundled_learner(paper_tables, "gait", 1, 2048, tmp_path)
     assert reward_path(path).is_file() and json.loads(path.with_suffix(".json").read_text())["reward"] is True
     assert len(bundled_paper_policies(ENV, tmp_path)) == 1  # the reward file is not read as a policy
     loaded_actor, loaded = load_paper_reward(path)
@@ -157,16 +164,8 @@ def test_learned_reward_is_bundled_beside_the_policy(tmp_path):
 def test_hierarchical_learners_bundle_what_the_diagnostics_load(tmp_path):
     """A finished hierarchical oIRL/AIRL run ships its policy and learned reward: ``paper_tables.load_learner`` (what
     reward_along_route.py / reward_retrain.py measure without --run-dir) gives them back as they were trained."""
-    from torchrl_oirl.runs.oirl import make_discriminator
-
     paper_tables = _paper_tables()
-    actor, arch = _actor(2, 3)
-    env = make_training_env(ENV, 2, num_envs=2, seed=0)
-    disc = make_discriminator(ENV, env, 2, actor)
-    for p in disc.parameters():
-        p.data.normal_()
-    run = {"table": "hierarchical", "method": "oIRL-2", "source": ENV, "targets": [ENV], "seed": 0, "frames": 4096}
-    path = paper_tables.bundle_policy(run, actor, arch, _record(), tmp_path, disc)
+    run, actor, disc, env, path = _bundled_learner(paper_tables, "hierarchical", 3, 4096, tmp_path)
     assert path == tmp_path / ENV / f"{paper_tables.run_key(run)}.pt"
     learner = paper_tables.load_learner(run, path)
     assert learner["frames"] == 4096 and learner["loaded_from"] == f"bundle {path}"

@@ -200,9 +200,10 @@ TABLES = {
 }
 ROW_NAMES = ("AIRL", "oIRL-2", "oIRL-4", "ground truth")
 BUNDLED_TABLES = ("gait", "hierarchical")
-"""The tables whose oIRL/AIRL (and PPO ground-truth) runs ship their final policy and learned reward with the package
-(:func:`bundle_policy`): ``recipes/oirl_ant.py`` evaluates the gait table's; the hierarchical learners' let the
-diagnostics (``reward_along_route.py``, ``reward_retrain.py``) and reviewers measure a finished run on any machine."""
+"""The tables whose oIRL/AIRL runs (and the gait table's PPO ground truth) ship their final policy and learned reward
+with the package (:func:`bundle_policy`): ``recipes/oirl_ant.py`` evaluates the gait table's, and
+``recipes/oirl_ant_hierarchical.py`` the hierarchical learners', which also let the diagnostics
+(``reward_along_route.py``, ``reward_retrain.py``) and reviewers measure a finished run on any machine."""
 
 
 def plan() -> list[dict]:
@@ -1128,8 +1129,8 @@ def main(argv=None) -> None:
         "only add the route progress to the Ant-Maze / Ant-Push learner records that lack it, from the finished "
         "checkpoints under these run directories (the default --run-dir is not searched unless given)"))
     p.add_argument("--policies", type=Path, default=PAPER_POLICY_DIR, help=(
-        "where the finished gait runs' policies are bundled (<source>/<run>.pt + .json; default: the package's "
-        "torchrl_oirl/paper_policies, which recipes/oirl_ant.py evaluates)"))
+        "where the finished gait and hierarchical runs' policies are bundled (<source>/<run>.pt + .json; default: the "
+        "package's torchrl_oirl/paper_policies, which recipes/oirl_ant.py and oirl_ant_hierarchical.py evaluate)"))
     p.add_argument("--bundle", action="store_true", help=(
         "only bundle the finished runs of the gait and hierarchical tables that have no bundled policy yet, from their "
         "checkpoints under --run-dir"))

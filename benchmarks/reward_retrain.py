@@ -12,9 +12,10 @@ own reward and rule (success and, on Ant-Maze / Ant-Push, route progress, over `
         --run-dir runs/paper_tables --frames 1000000 \\
         --out results/hierarchical_diagnostics/reward_retrain_AIRL_AntMaze_s0.json
 
-Without ``--run-dir`` a finished run is loaded from its bundled policy and learned reward. Resumes from ``--work-dir`` (default ``runs/reward_retrain/<run>-f<frames>-s<seed>``). A policy that gets further
-than the run's own says the reward leads on and the run's search stalled; one that stalls where it did says the
-reward does not lead on from there.
+Without ``--run-dir`` a finished run is loaded from its bundled policy and learned reward. Resumes from
+``--work-dir`` (default ``runs/reward_retrain/<run>-f<frames>-s<seed>``). A policy that gets further than the run's
+own says the reward leads on and the run's search stalled; one that stalls where it did says the reward does not lead
+on from there.
 """
 from __future__ import annotations
 
@@ -53,7 +54,8 @@ def main(argv=None) -> dict:
                                   total_frames=args.frames, seed=args.seed, run_dir=work,
                                   eval_episodes=args.episodes, progress=False, fixed_horizon=True, standardize=True)
     out = {"command": command_line(), "commit": git_head(), "run": args.run,
-           "reward_from_frames": learner["frames"], "loaded_from": learner["loaded_from"], "ppo_frames": args.frames, "ppo_seed": args.seed,
+           "reward_from_frames": learner["frames"], "loaded_from": learner["loaded_from"], "ppo_frames": args.frames,
+           "ppo_seed": args.seed,
            "env": run["source"], "fixed_horizon": True, "standardize": True, "seconds": round(time.time() - t0, 1),
            "result": res}
     emit(out, args.out)

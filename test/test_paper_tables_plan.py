@@ -588,7 +588,8 @@ def test_learner_run_names_the_runs_a_benchmark_takes_and_wants_their_checkpoint
     assert paper_tables.run_key(run) == key and where == tmp_path / key
     # without a run directory: its bundled policy, with its learned reward beside it
     policies = tmp_path / "policies"
-    with pytest.raises(SystemExit, match=f"No bundled policy and learned reward of {key} .*AntMaze/{key}.pt.*pass --run-dir"):
+    missing = f"No bundled policy and learned reward of {key} .*AntMaze/{key}.pt.*pass --run-dir"
+    with pytest.raises(SystemExit, match=missing):
         paper_tables.learner_run(key, policies=policies)
     (policies / "AntMaze" / "rewards").mkdir(parents=True)
     (policies / "AntMaze" / f"{key}.pt").write_bytes(b"")

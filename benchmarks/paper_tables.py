@@ -450,7 +450,9 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     composed = json.loads((composed_dir / "results.json").read_text())["composed"]
     return {env: {"success": composed[env]["success_rate"], "return_mean": composed[env]["return_mean"],
                   "episodes": composed[env]["episodes"],
-                  **({"progress": composed[env]["progress_mean"]} if "progress_mean" in composed[env] else {})}
+                  **({"progress": composed[env]["progress_mean"]} if "progress_mean" in composed[env] else {}),
+                  **({"progress_episodes": composed[env]["progress_episodes"]}
+                     if "progress_episodes" in composed[env] else {})}  # the learners' cells have them too
             for env in run["targets"]}
 
 

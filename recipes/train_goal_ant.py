@@ -261,6 +261,7 @@ def evaluate_composed(cfg: GoalAntConfig, actor, arch: dict, locomotion: dict) -
         row = {"success_rate": res["success_rate"], "episodes": cfg.composed_episodes,
                "return_mean": float(res["returns"].mean()), "length_mean": float(res["lengths"].float().mean()),
                "success_length_mean": _success_length(res), "progress_mean": res["progress_mean"],
+               "progress_episodes": [round(float(v), 2) for v in res["progress"]],  # where each episode ended
                "env_params": params, "planner": planner.config(), "action_scale": scale}
         print(f"{env_name}: composed waypoint expert, success {row['success_rate']:.2f} over "
               f"{cfg.composed_episodes} episodes (mean length {row['length_mean']:.0f})")

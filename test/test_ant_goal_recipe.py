@@ -47,6 +47,8 @@ def test_exports_the_composed_experts(smoke_run, task):
     row = result["composed"][task]
     assert row["episodes"] == 2 and row["success_rate"] == 0.0 and row["length_mean"] == 8
     assert 0.0 <= row["progress_mean"] < 0.05  # 8 steps from the start
+    assert len(row["progress_episodes"]) == 2 and sum(row["progress_episodes"]) / 2 == pytest.approx(
+        row["progress_mean"], abs=0.01)  # each episode's, to the hundredth
     meta = json.loads((d / "experts" / f"{task}.json").read_text())
     for key in ("command", "seed", "commit", "success_rate", "episodes"):
         assert key in meta, key

@@ -55,7 +55,8 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
             out = Path(cmd[cmd.index("--run-dir") + 1])
             out.mkdir(parents=True)
             composed = {t: {"success_rate": 0.25 * i, "return_mean": 0.5, "episodes": 3} for i, t in enumerate(gt["targets"])}
-            composed[gt["targets"][0]]["progress_mean"] = 0.4  # a results file from before the progress has none
+            composed[gt["targets"][0]].update(progress_mean=0.4, progress_episodes=[0.2, 0.4, 0.6])  # a results
+            # file from before the progress has none
             (out / "results.json").write_text(json.dumps({"composed": composed}))
 
     monkeypatch.setattr(paper_tables.subprocess, "run", fake_run)
@@ -67,7 +68,8 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
     for n in (180_000, 220_000, 280_000, 300_000, 40_000):
         (snapshots / f"frames_{n}.pt").write_bytes(b"")
     cells = paper_tables.composed_waypoint_run(gt, tmp_path / "gt", 3)
-    assert cells == {"AmputatedAntMaze": {"success": 0.0, "return_mean": 0.5, "episodes": 3, "progress": 0.4},
+    assert cells == {"AmputatedAntMaze": {"success": 0.0, "return_mean": 0.5, "episodes": 3, "progress": 0.4,
+                                          "progress_episodes": [0.2, 0.4, 0.6]},
                      "AmputatedAntPush": {"success": 0.25, "return_mean": 0.5, "episodes": 3}}
     (sac_script, *sac_argv), (goal_script, *goal_argv) = calls
     assert sac_script.endswith("train_expert_sac.py") and goal_script.endswith("train_goal_ant.py")

@@ -543,6 +543,15 @@ def run_demonstrations(run: dict):
     return expert_demonstrations(run["source"], run["source"], 50, 0)[0]
 
 
+def add_learner_arguments(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--run`` (``what``: the runs the benchmark takes) and ``--run-dir`` for a benchmark that measures one run of
+    the plan, as :func:`learner_run` reads them."""
+    parser.add_argument("--run", required=True, help=f"the run's key in the paper-table plan ({what})")
+    parser.add_argument("--run-dir", type=Path, default=None, help=(
+        "the directory of the plan's runs (<run>/checkpoints/; finished or in progress); without it the run's bundled "
+        "policy and learned reward"))
+
+
 def learner_run(key: str, run_dir: Path | None = None, *, mazes_only: bool = False,
                 policies: Path = PAPER_POLICY_DIR) -> tuple[dict, Path]:
     """``(run, where it lies)`` for a benchmark's ``--run KEY [--run-dir DIR]``: an oIRL/AIRL run of the plan (on

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import torch
 from _common import command_line, emit, git_head, set_threads
-from paper_tables import learner_run, load_learner, run_demonstrations
+from paper_tables import add_learner_arguments, learner_run, load_learner, run_demonstrations
 
 from torchrl_oirl.experts.waypoint import (MAZE_TORSO_XY, PUSH_BLOCK_XY, WaypointPlanner, maze_observation_parts,
                                           maze_task)
@@ -126,10 +126,7 @@ def plot(path: Path, edges: torch.Tensor, result: dict, title: str) -> None:
 @torch.no_grad()
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--run", required=True, help="the run's key in the paper-table plan (an Ant-Maze / Ant-Push learner)")
-    p.add_argument("--run-dir", type=Path, default=None, help=(
-        "the directory of the plan's runs (<run>/checkpoints/; finished or in progress); without it the run's bundled "
-        "policy and learned reward"))
+    add_learner_arguments(p, "an Ant-Maze / Ant-Push learner")
     p.add_argument("--bins", type=int, default=20)
     p.add_argument("--episodes", type=int, default=10, help="the learner's evaluation episodes on its source")
     p.add_argument("--out", type=Path, default=None)

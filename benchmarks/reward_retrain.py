@@ -24,17 +24,14 @@ import time
 from pathlib import Path
 
 from _common import ROOT, command_line, emit, git_head, set_threads
-from paper_tables import learner_run, load_learner
+from paper_tables import add_learner_arguments, learner_run, load_learner
 
 from torchrl_oirl.runs.oirl import train_on_learned_reward
 
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--run", required=True, help="the run's key in the paper-table plan (an oIRL/AIRL run)")
-    p.add_argument("--run-dir", type=Path, default=None, help=(
-        "the directory of the plan's runs (<run>/checkpoints/; finished or in progress); without it the run's bundled "
-        "policy and learned reward"))
+    add_learner_arguments(p, "an oIRL/AIRL run")
     p.add_argument("--frames", type=int, default=1_000_000, help="PPO's budget")
     p.add_argument("--seed", type=int, default=0, help="PPO's seed")
     p.add_argument("--episodes", type=int, default=100)

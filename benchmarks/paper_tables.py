@@ -819,7 +819,7 @@ def backfill_sampled(records: Path, run_dirs: list[Path]) -> None:
 
 def backfill_progress(records: Path, run_dirs: list[Path]) -> None:
     """Add the route progress (:func:`~torchrl_oirl.runs.oirl.evaluate_on`'s ``progress`` and ``progress_episodes``,
-    as :func:`_cell` keeps them) to the finished Ant-Maze / Ant-Push learner records that lack it (written before it
+    as :func:`record_cell` keeps them) to the finished Ant-Maze / Ant-Push learner records that lack it (written before it
     existed), from the run's finished checkpoint in one of ``run_dirs`` (loaded, not retrained). The evaluation is
     the record's own (same episodes and seeds), so its success and return must come out as recorded; a record whose
     do not is left as it is, with a message."""

@@ -411,7 +411,7 @@ def record_cell(res: dict) -> dict:
     return out
 
 
-def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
+def composed_waypoint_run(run: dict, where: Path, episodes: int) -> tuple[dict, dict | None]:
     """The waypoint expert's construction on ``run["body"]`` — the hierarchical table's demonstrators (the normal
     Ant, :func:`expert_run`) and its ground truth (each target body): SAC (``recipes/train_expert_sac.py``) trains
     the goal-reaching locomotion skill on ``<body>AntGoal`` with goals replaced when reached and the table's
@@ -420,8 +420,9 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
     ``run["targets"]`` and measures the composed expert's success over ``episodes`` episodes (the experts are
     written to ``where/composed/<env>.pt``). A run with ``init_from`` (ground truth, the table's
     ``gt_skill_from_expert``) starts its skill from that run's final SAC checkpoint under ``where``'s parent
-    (:func:`prepare_pending` puts it there). Returns ``{env: cell}``; the skill's own AntGoal figures are in
-    ``where/results.json``. The skill composed is the best of its snapshots over the last
+    (:func:`prepare_pending` puts it there). Returns ``({env: cell}, selection)`` — ``selection``: which snapshot
+    of the skill was composed and every candidate's figures (``None`` without candidates); the skill's own AntGoal
+    figures are in ``where/results.json``. The skill composed is the best of its snapshots over the last
     ``skill_selection["last"]`` steps and its final policy (:func:`skill_snapshots`, ``train_goal_ant.py
     --select-from``), composed with the best of the table's ``skill_action_scales`` (``--action-scales``)."""
     body, tasks = run["body"], sorted({task_of(t) for t in run["targets"]})
@@ -447,13 +448,14 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> dict:
                     "--action-scales", *map(str, TABLES[run["table"]]["skill_action_scales"]),
                     "--progress", "false", "--evaluate-composed", *tasks, "--composed-episodes", str(episodes),
                     "--export-composed", str(composed_dir)], check=True, cwd=ROOT)
-    composed = json.loads((composed_dir / "results.json").read_text())["composed"]
+    results = json.loads((composed_dir / "results.json").read_text())
+    composed = results["composed"]
     return {env: {"success": composed[env]["success_rate"], "return_mean": composed[env]["return_mean"],
                   "episodes": composed[env]["episodes"],
                   **({"progress": composed[env]["progress_mean"]} if "progress_mean" in composed[env] else {}),
                   **({"progress_episodes": composed[env]["progress_episodes"]}
                      if "progress_episodes" in composed[env] else {})}  # the learners' cells have them too
-            for env in run["targets"]}
+            for env in run["targets"]}, results.get("selection")
 
 
 def skill_snapshots(where: Path) -> list[tuple[int, Path]]:
@@ -579,15 +581,16 @@ def learner_run(key: str, run_dir: Path | None = None, *, mazes_only: bool = Fal
     return runs[key], where
 
 
-def load_learner(run: dict, where: Path) -> dict:
+def load_learner(run: dict, where: Path, demos=None) -> dict:
     """What a benchmark measures of the run :func:`learner_run` found at ``where``, nothing trained: ``actor``,
     ``discriminator`` (eval mode), ``frames`` (the checkpoint's; a bundled run's budget) and ``loaded_from``
-    (``"checkpoint <dir>"`` or ``"bundle <file>"``)."""
+    (``"checkpoint <dir>"`` or ``"bundle <file>"``). A checkpoint rebuilds the run with its demonstrations:
+    ``demos`` when the caller has them already (:func:`run_demonstrations`), else read here."""
     if where.suffix == ".pt":
         actor, disc = load_paper_reward(where)
         return {"actor": actor, "discriminator": disc, "frames": int(json.loads(where.with_suffix(".json").read_text())
                                                                      ["frames"]), "loaded_from": f"bundle {where}"}
-    built = build_oirl(**oirl_settings(run), demos=run_demonstrations(run), run_dir=where)
+    built = build_oirl(**oirl_settings(run), demos=run_demonstrations(run) if demos is None else demos, run_dir=where)
     built["trainer"].resume()  # the checkpoint's networks, frames and normaliser; nothing trained
     return {"actor": built["actor"], "discriminator": built["discriminator"].eval(), "frames": built["trainer"].frames,
             "loaded_from": f"checkpoint {where}"}
@@ -696,9 +699,8 @@ def train_one(run: dict, records: Path, run_dir: Path, policies: Path = PAPER_PO
         evals = reward_transfer(run, where, policies)
         curves = {"curve_eval_return": []}
     elif "body" in run:  # the hierarchical table's expert and ground truth: SAC skill + planner
-        evals = composed_waypoint_run(run, where, TABLES[run["table"]]["eval_episodes"])
+        evals, selection = composed_waypoint_run(run, where, TABLES[run["table"]]["eval_episodes"])
         curves = {"curve_eval_return": []}
-        selection = json.loads((where / "composed" / "results.json").read_text()).get("selection")
         if selection:  # which snapshot of the skill was chosen, and every candidate's figures
             extra["skill_selection"] = selection
         if run["method"] == "expert":

@@ -137,9 +137,9 @@ def main(argv=None) -> dict:
     set_threads(1)
     task = maze_task(run["source"])
     planner = WaypointPlanner(task)
-    learner = load_learner(run, where)
-    disc, actor = learner["discriminator"], learner["actor"]
     demos = run_demonstrations(run)
+    learner = load_learner(run, where, demos)
+    disc, actor = learner["discriminator"], learner["actor"]
     if list(disc.in_keys) != ["observation"]:
         raise SystemExit(f"The run's discriminator reads {disc.in_keys}; this measures discriminators of 'observation'.")
     edges = torch.linspace(0.0, 1.0, args.bins + 1, dtype=torch.float64)

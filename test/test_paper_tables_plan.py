@@ -57,7 +57,7 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
             composed = {t: {"success_rate": 0.25 * i, "return_mean": 0.5, "episodes": 3} for i, t in enumerate(gt["targets"])}
             composed[gt["targets"][0]].update(progress_mean=0.4, progress_episodes=[0.2, 0.4, 0.6])  # a results
             # file from before the progress has none
-            (out / "results.json").write_text(json.dumps({"composed": composed}))
+            (out / "results.json").write_text(json.dumps({"composed": composed, "selection": {"chosen": "frames_280000"}}))
 
     monkeypatch.setattr(paper_tables.subprocess, "run", fake_run)
     skill = tmp_path / gt["init_from"] / "checkpoints" / "latest.pt"  # where prepare_pending puts it
@@ -67,7 +67,8 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
     snapshots.mkdir(parents=True)
     for n in (180_000, 220_000, 280_000, 300_000, 40_000):
         (snapshots / f"frames_{n}.pt").write_bytes(b"")
-    cells = paper_tables.composed_waypoint_run(gt, tmp_path / "gt", 3)
+    cells, selection = paper_tables.composed_waypoint_run(gt, tmp_path / "gt", 3)
+    assert selection == {"chosen": "frames_280000"}  # what train_one records as the run's skill_selection
     assert cells == {"AmputatedAntMaze": {"success": 0.0, "return_mean": 0.5, "episodes": 3, "progress": 0.4,
                                           "progress_episodes": [0.2, 0.4, 0.6]},
                      "AmputatedAntPush": {"success": 0.25, "return_mean": 0.5, "episodes": 3}}

@@ -27,21 +27,31 @@ that bin's states — what the rest of those states pays); ``spread`` compares h
 (x, y) too: ``g_block_at_start`` (per bin: the mean ``g`` of that bin's states with the block put back where it starts)
 says how much of it the pushed block pays.
 
+**Does ``g`` follow where the learner is?** A discriminator trained to its optimum against a fixed policy pays
+``log p_E(s) / p_π(s)`` (up to the shaping): more where the expert is more often than the learner. ``occupancy``
+compares, per bin, the log ratio of the expert's share of states to the learner's — on its *sampled* episodes at its
+training envs' rule (``fixed_horizon``), the states the discriminator was trained against, not the deterministic
+evaluation's — with what the position alone pays (``g_by_position``) and with the binned ``g`` on the expert's states:
+Spearman's rank correlation over the bins both sides visit, per head. High: the reward's shape along the route is
+where the learner has not been (it moves as the learner does); near 0 or negative: it is not.
+
 Writes the JSON (``--out``) and a plot beside it (``.png``: ``g`` per head against route progress, both sides, with
 ``g_by_position``, and the learner's share of states per bin).
 """
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
+import scipy.stats
 import torch
 from _common import command_line, emit, git_head, set_threads
 from paper_tables import add_learner_arguments, learner_run, load_learner, run_demonstrations
 
 from torchrl_oirl.experts.waypoint import (MAZE_TORSO_XY, PUSH_BLOCK_XY, WaypointPlanner, maze_observation_parts,
                                           maze_task)
-from torchrl_oirl.runs.common import make_training_env
+from torchrl_oirl.runs.common import learner_env_params, make_training_env
 from torchrl_oirl.trainers import evaluate_policy
 
 
@@ -93,6 +103,28 @@ def spread(values: list) -> list[float] | None:
     return (present.max(0).values - present.min(0).values).tolist()
 
 
+def occupancy_log_ratio(expert_count: list[int], learner_count: list[int]) -> list[float | None]:
+    """Per bin ``log(expert's share of its states / learner's share of its)``; ``None`` where either side has none."""
+    e_total, l_total = sum(expert_count), sum(learner_count)
+    return [math.log((e / e_total) / (n / l_total)) if e and n else None for e, n in zip(expert_count, learner_count)]
+
+
+def rank_correlation(ratio: list[float | None], values: list) -> list[float | None]:
+    """Spearman's rank correlation of ``ratio`` with ``values`` (per bin: a number or one per head) over the bins
+    where both are present, per head; ``None`` for a head with fewer than 3 such bins or no variation."""
+    pairs = [(r, v if isinstance(v, list) else [v]) for r, v in zip(ratio, values) if r is not None and v is not None]
+    if not pairs:
+        return [None]
+    heads = len(pairs[0][1])
+    if len(pairs) < 3:
+        return [None] * heads
+    out = []
+    for k in range(heads):
+        rho = scipy.stats.spearmanr([r for r, _ in pairs], [v[k] for _, v in pairs]).statistic
+        out.append(None if math.isnan(rho) else round(float(rho), 3))
+    return out
+
+
 def plot(path: Path, edges: torch.Tensor, result: dict, title: str) -> None:
     import matplotlib
 
@@ -112,6 +144,8 @@ def plot(path: Path, edges: torch.Tensor, result: dict, title: str) -> None:
                         label=f"g by position alone, head {k}, expert's states")
         total = max(sum(result[side]["count"]), 1)
         share.plot(mids, [c / total for c in result[side]["count"]], style, label=side)
+    sampled = result["learner_sampled"]["count"]  # the states the discriminator was trained against
+    share.plot(mids, [c / max(sum(sampled), 1) for c in sampled], ":", label="learner, sampled (training envs)")
     ax.set_ylabel("mean g(s)")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7)
@@ -163,11 +197,26 @@ def main(argv=None) -> dict:
     own = binned(progress, {"g": disc.reward(states), "h": disc.potential(states)}, edges)
     own.update(position_split(disc.reward, states, progress, planner, edges))
     final = torch.stack([route_progress(t[-1:], task, planner)[0] for t in res["key_traces"]])
+
+    # the learner as the discriminator saw it: sampled actions, on the training envs' rule (fixed_horizon)
+    env = make_training_env(run["source"], actor.num_options, num_envs=min(args.episodes, 10), seed=2000 + run["seed"],
+                            **learner_env_params(run["source"], run.get("fixed_horizon", False)))
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(2000 + run["seed"])
+        res_sampled = evaluate_policy(env, actor, args.episodes, deterministic=False, trace_key="observation")
+    env.close()
+    states = torch.cat(res_sampled["key_traces"])
+    sampled = binned(route_progress(states, task, planner), {"g": disc.reward(states)}, edges)
+    ratio = occupancy_log_ratio(expert["count"], sampled["count"])
     out = {"command": command_line(), "commit": git_head(), "run": args.run, "frames_done": learner["frames"],
            "loaded_from": learner["loaded_from"], "num_options": actor.num_options, "bin_edges": edges.tolist(),
            "expert": expert,
            "learner": {**own, "episodes": args.episodes, "return_mean": float(res["returns"].mean()),
                        "last_state_progress": [round(float(v), 3) for v in final]},
+           "learner_sampled": {**sampled, "episodes": args.episodes, "fixed_horizon": run.get("fixed_horizon", False)},
+           "occupancy": {"log_ratio": ratio, "vs_g_by_position": rank_correlation(ratio, expert["g_by_position"]),
+                         "vs_expert_g": rank_correlation(ratio, expert["g"]),
+                         "bins": sum(r is not None for r in ratio)},
            "spread": {side: {name: spread(part[name]) for name in ("g", "g_by_position", "g_by_rest")}
                       for side, part in (("expert", expert), ("learner", own))}}
     emit(out, args.out)

@@ -1,4 +1,5 @@
 """``benchmarks/reward_along_route.py``: the learned reward binned by route progress on Ant-Maze / Ant-Push."""
+import math
 import sys
 from pathlib import Path
 
@@ -52,6 +53,21 @@ def test_position_split_separates_what_the_torso_position_pays_from_the_rest():
     assert obs[:, 1].tolist() == planner.point_at(progress)[:, 1].tolist()  # the caller's states are left as they were
     assert reward_along_route.spread(out["g_by_position"]) == pytest.approx([6.0, 0.0])  # the torso's y: 0 to 6
     assert reward_along_route.spread([None, [1.0], [4.0]]) == [3.0] and reward_along_route.spread([None]) is None
+
+
+def test_occupancy_log_ratio_compares_shares_and_skips_bins_one_side_never_visits():
+    ratio = reward_along_route.occupancy_log_ratio([10, 30, 0, 60], [50, 25, 5, 20])  # shares .1/.3/0/.6, .5/.25/.05/.2
+    assert ratio[0] == pytest.approx(math.log(0.1 / 0.5)) and ratio[3] == pytest.approx(math.log(0.6 / 0.2))
+    assert ratio[2] is None and ratio[1] == pytest.approx(math.log(0.3 / 0.25))
+
+
+def test_rank_correlation_per_head_over_the_bins_both_have():
+    ratio = [-1.0, 0.0, None, 1.0, 2.0]
+    g = [[0.0, 5.0], [1.0, 4.0], [9.0, 9.0], [2.0, 3.0], None]  # bin 2 has no ratio, bin 4 no g: 3 bins count
+    assert reward_along_route.rank_correlation(ratio, g) == [1.0, -1.0]  # head 0 rises with the ratio, head 1 falls
+    assert reward_along_route.rank_correlation(ratio, [1.0, 2.0, None, 0.5, 3.0]) == [0.4]  # plain numbers: one head
+    assert reward_along_route.rank_correlation([1.0, 2.0, None], [[1.0], [2.0], [3.0]]) == [None]  # under 3 bins
+    assert reward_along_route.rank_correlation([None], [None]) == [None]
 
 
 def test_block_at_start_moves_only_the_block_of_a_copy():

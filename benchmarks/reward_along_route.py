@@ -33,7 +33,8 @@ compares, per bin, the log ratio of the expert's share of states to the learner'
 training envs' rule (``fixed_horizon``), the states the discriminator was trained against, not the deterministic
 evaluation's — with what the position alone pays (``g_by_position``) and with the binned ``g`` on the expert's states:
 Spearman's rank correlation over the bins both sides visit, per head. High: the reward's shape along the route is
-where the learner has not been (it moves as the learner does); near 0 or negative: it is not.
+where the learner has not been (it moves as the learner does); near 0 or negative: it is not. ``learner_sampled``
+holds those sampled states' binned ``g``, their position split and on Ant-Push ``g_block_at_start``, as the other sides.
 
 Writes the JSON (``--out``) and a plot beside it (``.png``: ``g`` per head against route progress, both sides, with
 ``g_by_position``, and the learner's share of states per bin).
@@ -206,7 +207,11 @@ def main(argv=None) -> dict:
         res_sampled = evaluate_policy(env, actor, args.episodes, deterministic=False, trace_key="observation")
     env.close()
     states = torch.cat(res_sampled["key_traces"])
-    sampled = binned(route_progress(states, task, planner), {"g": disc.reward(states)}, edges)
+    progress = route_progress(states, task, planner)
+    sampled = binned(progress, {"g": disc.reward(states)}, edges)
+    sampled.update(position_split(disc.reward, states, progress, planner, edges))
+    if task == "AntPush":  # does the learner pay for where it left the block?
+        sampled["g_block_at_start"] = binned(progress, {"g": disc.reward(block_at_start(states, planner))}, edges)["g"]
     ratio = occupancy_log_ratio(expert["count"], sampled["count"])
     out = {"command": command_line(), "commit": git_head(), "run": args.run, "frames_done": learner["frames"],
            "loaded_from": learner["loaded_from"], "num_options": actor.num_options, "bin_edges": edges.tolist(),
@@ -218,7 +223,7 @@ def main(argv=None) -> dict:
                          "vs_expert_g": rank_correlation(ratio, expert["g"]),
                          "bins": sum(r is not None for r in ratio)},
            "spread": {side: {name: spread(part[name]) for name in ("g", "g_by_position", "g_by_rest")}
-                      for side, part in (("expert", expert), ("learner", own))}}
+                      for side, part in (("expert", expert), ("learner", own), ("learner_sampled", sampled))}}
     emit(out, args.out)
     if args.out:
         plot(args.out.with_suffix(".png"), edges, out,

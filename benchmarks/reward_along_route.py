@@ -45,7 +45,6 @@ import argparse
 import math
 from pathlib import Path
 
-import scipy.stats
 import torch
 from _common import command_line, emit, git_head, set_threads
 from paper_tables import add_learner_arguments, learner_run, load_learner, run_demonstrations
@@ -110,6 +109,15 @@ def occupancy_log_ratio(expert_count: list[int], learner_count: list[int]) -> li
     return [math.log((e / e_total) / (n / l_total)) if e and n else None for e, n in zip(expert_count, learner_count)]
 
 
+def ranks(x: torch.Tensor) -> torch.Tensor:
+    """The ranks of ``x`` (0-based), ties given their mean rank — what Spearman's correlation correlates."""
+    out = torch.empty_like(x)
+    out[x.argsort()] = torch.arange(len(x), dtype=x.dtype)
+    for value in x.unique():
+        out[x == value] = out[x == value].mean()
+    return out
+
+
 def rank_correlation(ratio: list[float | None], values: list) -> list[float | None]:
     """Spearman's rank correlation of ``ratio`` with ``values`` (per bin: a number or one per head) over the bins
     where both are present, per head; ``None`` for a head with fewer than 3 such bins or no variation."""
@@ -119,11 +127,25 @@ def rank_correlation(ratio: list[float | None], values: list) -> list[float | No
     heads = len(pairs[0][1])
     if len(pairs) < 3:
         return [None] * heads
+    ratio_ranks = ranks(torch.tensor([r for r, _ in pairs], dtype=torch.float64))
     out = []
     for k in range(heads):
-        rho = scipy.stats.spearmanr([r for r, _ in pairs], [v[k] for _, v in pairs]).statistic
-        out.append(None if math.isnan(rho) else round(float(rho), 3))
+        head_ranks = ranks(torch.tensor([v[k] for _, v in pairs], dtype=torch.float64))
+        rho = float(torch.corrcoef(torch.stack([ratio_ranks, head_ranks]))[0, 1])
+        out.append(None if math.isnan(rho) else round(rho, 3))
     return out
+
+
+def learner_episodes(run: dict, actor, episodes: int, *, seed: int, deterministic: bool, **env_params) -> dict:
+    """``evaluate_policy``'s result (with the observations, ``key_traces``) for ``episodes`` of ``actor`` on the run's
+    source (``env_params``: :func:`make_training_env`'s, e.g. the training envs' rule), env and policy seeded with
+    ``seed`` in a forked RNG: the caller's random stream is left as it was."""
+    env = make_training_env(run["source"], actor.num_options, num_envs=min(episodes, 10), seed=seed, **env_params)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        res = evaluate_policy(env, actor, episodes, deterministic=deterministic, trace_key="observation")
+    env.close()
+    return res
 
 
 def plot(path: Path, edges: torch.Tensor, result: dict, title: str) -> None:
@@ -188,11 +210,8 @@ def main(argv=None) -> dict:
     if task == "AntPush":
         expert["g_block_at_start"] = binned(progress, {"g": disc.reward(block_at_start(obs, planner))}, edges)["g"]
 
-    env = make_training_env(run["source"], actor.num_options, num_envs=min(args.episodes, 10), seed=1000 + run["seed"])
-    with torch.random.fork_rng(devices=[]):  # the record's evaluation seed, the caller's stream left as it was
-        torch.manual_seed(1000 + run["seed"])
-        res = evaluate_policy(env, actor, args.episodes, deterministic=True, trace_key="observation")
-    env.close()
+    # the record's evaluation: deterministic, its seed, the task's own rule
+    res = learner_episodes(run, actor, args.episodes, seed=1000 + run["seed"], deterministic=True)
     states = torch.cat(res["key_traces"])
     progress = route_progress(states, task, planner)
     own = binned(progress, {"g": disc.reward(states), "h": disc.potential(states)}, edges)
@@ -200,12 +219,8 @@ def main(argv=None) -> dict:
     final = torch.stack([route_progress(t[-1:], task, planner)[0] for t in res["key_traces"]])
 
     # the learner as the discriminator saw it: sampled actions, on the training envs' rule (fixed_horizon)
-    env = make_training_env(run["source"], actor.num_options, num_envs=min(args.episodes, 10), seed=2000 + run["seed"],
-                            **learner_env_params(run["source"], run.get("fixed_horizon", False)))
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(2000 + run["seed"])
-        res_sampled = evaluate_policy(env, actor, args.episodes, deterministic=False, trace_key="observation")
-    env.close()
+    res_sampled = learner_episodes(run, actor, args.episodes, seed=2000 + run["seed"], deterministic=False,
+                                   **learner_env_params(run["source"], run.get("fixed_horizon", False)))
     states = torch.cat(res_sampled["key_traces"])
     progress = route_progress(states, task, planner)
     sampled = binned(progress, {"g": disc.reward(states)}, edges)

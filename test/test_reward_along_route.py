@@ -68,6 +68,9 @@ def test_rank_correlation_per_head_over_the_bins_both_have():
     assert reward_along_route.rank_correlation(ratio, [1.0, 2.0, None, 0.5, 3.0]) == [0.4]  # plain numbers: one head
     assert reward_along_route.rank_correlation([1.0, 2.0, None], [[1.0], [2.0], [3.0]]) == [None]  # under 3 bins
     assert reward_along_route.rank_correlation([None], [None]) == [None]
+    assert reward_along_route.rank_correlation([1.0, 2.0, 3.0], [5.0, 5.0, 5.0]) == [None]  # no variation
+    ties = reward_along_route.ranks(torch.tensor([3.0, 1.0, 3.0, 2.0]))
+    assert ties.tolist() == [2.5, 0.0, 2.5, 1.0]  # tied values share their mean rank, as Spearman's takes them
 
 
 def test_block_at_start_moves_only_the_block_of_a_copy():

@@ -201,32 +201,31 @@ def main(argv=None) -> dict:
         raise SystemExit(f"The run's discriminator reads {disc.in_keys}; this measures discriminators of 'observation'.")
     edges = torch.linspace(0.0, 1.0, args.bins + 1, dtype=torch.float64)
 
+    def side(states: torch.Tensor, with_block: bool, **values: torch.Tensor) -> dict:
+        """One side's states binned by route progress: ``g`` (and ``values``) per bin, the position split and, on
+        Ant-Push with ``with_block``, ``g`` with the block put back at its start."""
+        progress = route_progress(states, task, planner)
+        out = binned(progress, {"g": disc.reward(states), **values}, edges)
+        out.update(position_split(disc.reward, states, progress, planner, edges))
+        if with_block and task == "AntPush":
+            out["g_block_at_start"] = binned(progress, {"g": disc.reward(block_at_start(states, planner))}, edges)["g"]
+        return out
+
     obs, next_obs = demos.get("observation"), demos.get(("next", "observation"))
-    progress = route_progress(obs, task, planner)
-    expert = binned(progress, {
-        "g": disc.reward(obs), "h": disc.potential(obs),
-        "f": disc.f(obs, demos.get("action"), next_obs, demos.get(("next", "terminated")))}, edges)
-    expert.update(position_split(disc.reward, obs, progress, planner, edges))
-    if task == "AntPush":
-        expert["g_block_at_start"] = binned(progress, {"g": disc.reward(block_at_start(obs, planner))}, edges)["g"]
+    expert = side(obs, True, h=disc.potential(obs),
+                  f=disc.f(obs, demos.get("action"), next_obs, demos.get(("next", "terminated"))))
 
     # the record's evaluation: deterministic, its seed, the task's own rule
     res = learner_episodes(run, actor, args.episodes, seed=1000 + run["seed"], deterministic=True)
     states = torch.cat(res["key_traces"])
-    progress = route_progress(states, task, planner)
-    own = binned(progress, {"g": disc.reward(states), "h": disc.potential(states)}, edges)
-    own.update(position_split(disc.reward, states, progress, planner, edges))
+    own = side(states, False, h=disc.potential(states))
     final = torch.stack([route_progress(t[-1:], task, planner)[0] for t in res["key_traces"]])
 
-    # the learner as the discriminator saw it: sampled actions, on the training envs' rule (fixed_horizon)
+    # the learner as the discriminator saw it: sampled actions, on the training envs' rule (fixed_horizon); on
+    # Ant-Push, does it pay for where it left the block?
     res_sampled = learner_episodes(run, actor, args.episodes, seed=2000 + run["seed"], deterministic=False,
                                    **learner_env_params(run["source"], run.get("fixed_horizon", False)))
-    states = torch.cat(res_sampled["key_traces"])
-    progress = route_progress(states, task, planner)
-    sampled = binned(progress, {"g": disc.reward(states)}, edges)
-    sampled.update(position_split(disc.reward, states, progress, planner, edges))
-    if task == "AntPush":  # does the learner pay for where it left the block?
-        sampled["g_block_at_start"] = binned(progress, {"g": disc.reward(block_at_start(states, planner))}, edges)["g"]
+    sampled = side(torch.cat(res_sampled["key_traces"]), True)
     ratio = occupancy_log_ratio(expert["count"], sampled["count"])
     out = {"command": command_line(), "commit": git_head(), "run": args.run, "frames_done": learner["frames"],
            "loaded_from": learner["loaded_from"], "num_options": actor.num_options, "bin_edges": edges.tolist(),

@@ -194,6 +194,14 @@ TABLES = {
                      "learner_action_bound": 0.5,
                      "frames": 1_024_000, "gt_frames": 300_000, "eval_episodes": 100, "metric": "success",
                      "compile": True,
+                     # beyond the paper, labelled rows of their own (never in the paper's rows): the learners
+                     # reach no goal, and on two of three runs measured the learned reward is lowest where the
+                     # learner's own states are (results/hierarchical_diagnostics/). AIRL's reference code trains
+                     # its discriminator against a replay of past policies' paths (fusion=True in its Ant scripts:
+                     # as many old paths as new per fit, from a buffer of 100), which the paper does not mention;
+                     # here the last 10 batches' transitions (DiscriminatorHook(replay_batches=10), ~Fu's buffer
+                     # of 10 iterations' halves)
+                     "extensions": ({"method": "AIRL", "source": "AntMaze", "seeds": (0,), "disc_replay": 10},),
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
                      "paper": {"BigAntMaze": (0.28, 0.62, 0.55, 0.96), "AmputatedAntMaze": (0.14, 0.29, 0.31, 0.98),
                                "BigAntPush": (0.02, 0.46, 0.55, 0.90), "AmputatedAntPush": (0.17, 0.34, 0.41, 0.86)}},
@@ -232,6 +240,14 @@ def plan() -> list[dict]:
                                  "seed": spec["gt_seeds"][i], "frames": spec["gt_frames"],
                                  **({"init_from": run_key(expert_run(table))} if spec.get("gt_skill_from_expert")
                                     else {})})
+        for ext in spec.get("extensions", ()):  # beyond the paper: after its rows
+            for seed in ext["seeds"]:
+                runs.append({"table": table, "method": ext["method"], "source": ext["source"],
+                             "targets": spec["tasks"][ext["source"]], "seed": seed, "frames": spec["frames"],
+                             **({"fixed_horizon": True} if spec.get("learner_fixed_horizon") else {}),
+                             **({"action_bound": spec["learner_action_bound"]} if spec.get("learner_action_bound")
+                                else {}),
+                             "disc_replay": ext["disc_replay"]})
         rt = spec.get("reward_transfer")
         for seed in (rt["seeds"] if rt else ()):  # after the source runs they start from
             for source, targets in spec["tasks"].items():
@@ -319,6 +335,17 @@ def is_reward_transfer(run: dict) -> bool:
     return run.get("transfer") == "reward"
 
 
+def is_extension(run: dict) -> bool:
+    """A run beyond the paper's method (a table's ``extensions``: the discriminator against a replay of past
+    batches), reported in rows of its own, never in the paper's."""
+    return bool(run.get("disc_replay"))
+
+
+def extension_row(run: dict) -> str:
+    """The row name of an extension run: its method and what it changes, e.g. ``AIRL, discriminator replay 10``."""
+    return f"{run['method']}, discriminator replay {run['disc_replay']}"
+
+
 def source_run(run: dict) -> dict:
     """The finished oIRL/AIRL run whose learned reward the reward-transfer ``run`` trains on."""
     spec = TABLES[run["table"]]
@@ -388,6 +415,7 @@ def run_key(run: dict) -> str:
     where = run.get("body") or (run["targets"][0] if run["method"] == "ground truth" else run["source"])
     horizon = "-fixed_horizon" if run.get("fixed_horizon") else ""  # not the same run as one under the env's rule
     horizon += f"-bound{run['action_bound']:g}" if run.get("action_bound") else ""  # nor as an unbounded learner
+    horizon += f"-replay{run['disc_replay']}" if run.get("disc_replay") else ""  # nor as the paper's discriminator
     return f"{run['table']}-{run['method'].replace(' ', '_')}-{where}{horizon}-s{run['seed']}-f{run['frames']}"
 
 
@@ -604,7 +632,8 @@ def oirl_settings(run: dict) -> dict:
     return {"env_name": run["source"], "num_options": k, "depth": depth, "total_frames": run["frames"],
             "seed": run["seed"], "lookahead_samples": 512, "eval_every": 10,
             "eval_episodes": min(spec["eval_episodes"], 10), "progress": False, "compile": spec.get("compile", False),
-            "fixed_horizon": run.get("fixed_horizon", False), "action_bound": run.get("action_bound")}
+            "fixed_horizon": run.get("fixed_horizon", False), "action_bound": run.get("action_bound"),
+            "disc_replay": run.get("disc_replay", 0)}
 
 
 def bundle_policy(run: dict, actor, arch: dict, record: dict, policies: Path, discriminator=None) -> Path | None:
@@ -616,8 +645,10 @@ def bundle_policy(run: dict, actor, arch: dict, record: dict, policies: Path, di
         return None
     gt = run["method"] == "ground truth"
     row = GROUND_TRUTH_ROW if gt else method_name(*METHODS[run["method"]])
+    if is_extension(run):  # a row of its own, without the paper's figure
+        row += f", discriminator replay {run['disc_replay']}"
     trained_on = run["targets"][0] if gt else run["source"]
-    paper = TABLES[run["table"]]["paper"]  # the paper's figure of this row on each target, printed beside ours
+    paper = {} if is_extension(run) else TABLES[run["table"]]["paper"]  # the paper's figure of this row, beside ours
     meta = {"run": run_key(run), "table": run["table"], "source": run["source"], "trained_on": trained_on,
             "paper": {t: paper[t][ROW_NAMES.index(run["method"])] for t in run["targets"] if t in paper},
             **{k: record[k] for k in ("evals", "curve_eval_return", "seconds", "compile", "commit", "command")}}
@@ -789,6 +820,36 @@ def _reward_transfer_lines(rt_rows: list[dict], rows: list[dict], spec: dict, ta
                      f"{', '.join(map(str, rt['ground_truth_seeds']))}) | "
                      f"{cells('ground truth', 'reward transfer control')} |")
     return lines + [""]
+
+
+def _extension_lines(ext_rows: list[dict], rows: list[dict], spec: dict, per_seed: list) -> list[str]:
+    """Beyond the paper: each planned extension (a row of its own) on its source and targets, success and route
+    progress (deterministic policy), beside the paper's row it changes over the same seeds (``rows``: the table's
+    paper rows)."""
+    key = _metric_key(spec)
+    lines = ["Beyond the paper (rows of their own, not the paper's method): the discriminator also trained against a "
+             "replay of the last batches' transitions (AIRL's code: `fusion`; `DiscriminatorHook(replay_batches=n)`), "
+             f"{spec['metric']} / route progress, deterministic policy, beside the paper's row on the same seeds:", ""]
+    for ext in spec["extensions"]:
+        envs = [ext["source"], *spec["tasks"][ext["source"]]]
+        lines += ["| row (seeds) | " + " | ".join(envs) + " |", "|---|" + "---|" * len(envs)]
+        name = extension_row(ext)
+        mine = [r for r in ext_rows if extension_row(r) == name and r["source"] == ext["source"]]
+        seeds = sorted(r["seed"] for r in mine) or list(ext["seeds"])
+        base = [r for r in rows if r["method"] == ext["method"] and r["source"] == ext["source"] and r["seed"] in seeds]
+        for label, hits, what in ((name, mine, "extension"), (ext["method"], base, "deterministic policy")):
+            cells = []
+            for env in envs:
+                vals = [(r["evals"][env][key], r["evals"][env].get("progress")) for r in hits if env in r["evals"]]
+                if what == "extension":
+                    per_seed += [[r["table"], name, env, r["seed"], what, r["evals"][env][key]]
+                                 for r in hits if env in r["evals"]]
+                progress = [p for _, p in vals if p is not None]
+                cells.append(f"{_mean_std([v for v, _ in vals])} / {_mean_std(progress)} (n={len(vals)})")
+            lines.append(f"| {label} (seeds {', '.join(str(r['seed']) for r in hits) or '–'}) | "
+                         + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
 
 
 def _finished_checkpoint(key: str, run_dirs: list[Path]) -> Path | None:
@@ -1023,7 +1084,7 @@ def report(args) -> None:
              "(every run's command, commit, seed and wall time: `results/MANIFEST`). Cells: mean ± std over seeds "
              "(n = seeds finished), the paper's figure in brackets, then the fraction of our ground truth.", ""]
     for table, spec in TABLES.items():
-        runs = [r for r in plan() if r["table"] == table]
+        runs = [r for r in plan() if r["table"] == table and not is_extension(r)]  # the paper's (extensions: own rows)
         finished = [r for r in runs if run_key(r) in done]
         if "figure" in spec:
             lines += _figure_section(table, spec, records, args, len(finished), len(runs))
@@ -1041,7 +1102,7 @@ def report(args) -> None:
                   f"{spec['eval_episodes']} evaluation episodes per seed.", ""]
         if "expert" in spec:
             lines += [_expert_line(table, spec, records), ""]
-        rows = [r for r in records if r["table"] == table and not is_reward_transfer(r)]
+        rows = [r for r in records if r["table"] == table and not is_reward_transfer(r) and not is_extension(r)]
         per_seed = []
         for evals, what in (("evals", "deterministic policy"), ("evals_sampled", "sampled (stochastic) policy")):
             if not any(evals in r for r in rows):
@@ -1057,6 +1118,9 @@ def report(args) -> None:
                 lines.append(f"| {row} | " + " | ".join(cells) + " |")
             lines.append("")
         lines += _progress_lines(rows, [env for src, ts in spec["tasks"].items() for env in (src, *ts)])
+        if spec.get("extensions"):
+            lines += _extension_lines([r for r in records if r["table"] == table and is_extension(r)], rows, spec,
+                                      per_seed)
         if spec.get("reward_transfer"):
             lines += _reward_transfer_lines([r for r in records if r["table"] == table and is_reward_transfer(r)],
                                             rows, spec, targets, per_seed)

@@ -97,7 +97,8 @@ def build(cfg: OIRLTransferConfig, k: int, demos, run_dir: Path):
     # the policy's loss: PPOC on the learned reward r_ω = f_ω − log π_ω(a|s) instead of the env's
     loss = OIRLLoss(PPOCLoss(actor, critic, **opts.loss_kwargs()), disc)
     # Algorithm 1, lines 4–13, on every batch: discriminator steps on (expert, batch), then relabel the batch
-    hooks = [DiscriminatorHook(d_loss, loss, demos, steps=cfg.disc_steps, lr=cfg.disc_lr)]
+    hooks = [DiscriminatorHook(d_loss, loss, demos, steps=cfg.disc_steps, lr=cfg.disc_lr,
+                               replay_batches=cfg.disc_replay)]
     if opts.diversity_coeff > 0 and k > 1:  # optional bonus that keeps options apart, after the relabelling
         hooks.append(OptionDiversityHook(make_option_posterior(env_name, env, k, actor), actor,
                                          coeff=opts.diversity_coeff, reward_key=loss.tensor_keys.reward))

@@ -15,8 +15,11 @@ def test_plan_covers_every_cell_once():
     keys = [paper_tables.run_key(r) for r in runs]
     assert len(keys) == len(set(keys))
     for table, spec in paper_tables.TABLES.items():
-        rows = [r for r in runs if r["table"] == table and not paper_tables.is_reward_transfer(r)]
+        rows = [r for r in runs if r["table"] == table and not paper_tables.is_reward_transfer(r)
+                and not paper_tables.is_extension(r)]
         rt_rows = [r for r in runs if r["table"] == table and paper_tables.is_reward_transfer(r)]
+        extensions = [r for r in runs if r["table"] == table and paper_tables.is_extension(r)]
+        assert len(extensions) == sum(len(ext["seeds"]) for ext in spec.get("extensions", ()))
         rt_seeds = spec.get("reward_transfer", {}).get("seeds", ())
         for target in (t for ts in spec["tasks"].values() for t in ts):
             for method in paper_tables.METHODS:
@@ -133,7 +136,7 @@ def test_hierarchical_learners_train_at_a_fixed_horizon(tmp_path, monkeypatch):
     rule and box."""
     runs = paper_tables.plan()
     hier = [r for r in runs if r["table"] == "hierarchical" and r["method"] in paper_tables.METHODS]
-    assert len(hier) == 18 and all(r["fixed_horizon"] and r["action_bound"] == 0.5 for r in hier)
+    assert len([r for r in hier if not paper_tables.is_extension(r)]) == 18 and all(r["fixed_horizon"] and r["action_bound"] == 0.5 for r in hier)
     assert paper_tables.run_key(hier[0]) == "hierarchical-AIRL-AntMaze-fixed_horizon-bound0.5-s0-f1024000"
     others = [r for r in runs if r not in hier and not paper_tables.is_reward_transfer(r)]
     assert not any(r.get("fixed_horizon") for r in others)
@@ -163,7 +166,9 @@ def test_hierarchical_runs_wait_for_the_plans_own_expert_run(monkeypatch):
     ready, reasons = paper_tables.held_back(runs)
     assert {r["method"] for r in ready} == {"expert", *paper_tables.METHODS}
     assert all(r["source"] == "AntPush" for r in ready if r["method"] in paper_tables.METHODS)
-    assert len(reasons) == 2 and "9 run(s) on AntMaze wait" in reasons[0]
+    on_maze = sum(r["method"] in paper_tables.METHODS and r["source"] == "AntMaze" for r in runs)  # extensions too
+    assert on_maze == 9 + sum(paper_tables.is_extension(r) and r["source"] == "AntMaze" for r in runs)
+    assert len(reasons) == 2 and f"{on_maze} run(s) on AntMaze wait" in reasons[0]
     assert "hierarchical-expert-Ant-s0-f1200000" in reasons[0] and "reaches 0.5" in reasons[0]
     # the ground truth fine-tunes the demonstrators' skill: it waits for both tasks' experts
     assert reasons[1] == ("hierarchical: 2 ground-truth run(s) wait for the run hierarchical-expert-Ant-s0-f1200000 "
@@ -379,6 +384,37 @@ def test_report_keeps_reward_transfer_out_of_the_direct_table(tmp_path):
     assert "gait,AIRL,BigAnt,0,reward transfer,50.0" in (tmp_path / "gait_per_seed.csv").read_text()
 
 
+def test_extension_rows_are_their_own_runs_and_rows_beside_the_papers(tmp_path):
+    plan = paper_tables.plan()
+    ext = next(r for r in plan if paper_tables.is_extension(r))
+    paper_row = next(r for r in plan if r["table"] == ext["table"] and r["method"] == ext["method"]
+                     and r["source"] == ext["source"] and r["seed"] == ext["seed"] and not paper_tables.is_extension(r))
+    # its own key (never resumed as the paper's run), the setting reaches the discriminator, the paper's does not
+    assert paper_tables.run_key(ext) == paper_tables.run_key(paper_row).replace(
+        f"-s{ext['seed']}-", f"-replay{ext['disc_replay']}-s{ext['seed']}-")
+    assert paper_tables.oirl_settings(ext)["disc_replay"] == ext["disc_replay"] > 0
+    assert paper_tables.oirl_settings(paper_row)["disc_replay"] == 0
+    records = tmp_path / "records"
+    records.mkdir()
+    cell = lambda s, p: {"return_mean": 1.0, "return_std": 0.0, "episodes": 100, "success": s, "progress": p}  # noqa: E731
+    for run, (s, p) in ((ext, (0.5, 0.8)), (paper_row, (0.0, 0.6))):
+        record = {**run, "evals": {env: cell(s, p) for env in (run["source"], *run["targets"])},
+                  "curve_eval_return": [[20480, 1.0]]}
+        (records / f"{paper_tables.run_key(run)}.json").write_text(json.dumps(record))
+    out = tmp_path / "RESULTS.md"
+    paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
+    text = out.read_text()
+    target = ext["targets"][0]
+    table = text[text.index("## hierarchical table"):]
+    # the paper's AIRL row holds the paper's run only
+    airl_line = next(line for line in table.splitlines() if line.startswith("| AIRL | "))
+    assert "0.50" not in airl_line and "0.00 (n=1)" in airl_line
+    name = paper_tables.extension_row(ext)
+    assert f"| {name} (seeds {ext['seed']}) | 0.50 / 0.80 (n=1) |" in table
+    assert f"| AIRL (seeds {ext['seed']}) | 0.00 / 0.60 (n=1) |" in table
+    assert f'hierarchical,"{name}",{target},{ext["seed"]},extension,0.5' in (tmp_path / "hierarchical_per_seed.csv").read_text()
+
+
 def test_hierarchical_records_keep_option_paths_compact_and_report_the_sub_goals(tmp_path):
     path = {"xy": [[0.123456, 0.0], [5.987654, 0.5], [6.01, 5.9]], "option": [0, 1, 1]}
     res = {"mean": 0.0, "std": 0.0, "episodes": 100, "success": 0.5, "progress": 0.625,
@@ -414,7 +450,7 @@ def test_backfill_progress_adds_it_only_where_the_re_evaluation_reproduces_the_r
     records, run_dir = tmp_path / "records", tmp_path / "runs"
     records.mkdir()
     learners = [r for r in paper_tables.plan() if r["table"] == "hierarchical" and r["method"] in ("AIRL", "oIRL-2")
-                and r["seed"] == 0 and r["source"] == "AntMaze"]
+                and r["seed"] == 0 and r["source"] == "AntMaze" and not paper_tables.is_extension(r)]
     envs = [learners[0]["source"], *learners[0]["targets"]]
     recorded = {env: {"return_mean": 0.0, "return_std": 0.0, "episodes": 100, "success": 0.0} for env in envs}
     for run, success in zip(learners, (0.0, 0.1)):  # the second's re-evaluation will not match its record

@@ -194,6 +194,31 @@ class RecursiveDiscriminatorLoss(OIRLLossModule):
             raise KeyError(f"RecursiveDiscriminatorLoss expected {key!r} in the {what} transitions.")
         return value
 
+    def generated_keys(self) -> list[NestedKey]:
+        """What :meth:`forward` reads of a generated transition: observations, action, option, action log-prob,
+        the terminal flag, the next observations and, with a lookahead, the simulator state it restarts from —
+        what a store of past transitions must keep (:class:`~torchrl_oirl.trainers.DiscriminatorHook`'s replay)."""
+        k = self.tensor_keys
+
+        def under_next(key: NestedKey) -> tuple:
+            return ("next", *((key,) if isinstance(key, str) else key))
+
+        obs = list(self.actor.keys.observation_keys)
+        state = self.lookahead.state_keys_for() if self.depth > 0 else []
+        return [*obs, k.action, k.option, k.action_log_prob, k.terminated, *map(under_next, obs),
+                *map(under_next, state)]
+
+    @torch.no_grad()
+    def rescore(self, generated: TensorDictBase) -> TensorDictBase:
+        """``generated`` with its action log-prob, log π_ω(a|s) of the executed option, recomputed under the
+        current policy, in place: transitions an earlier policy collected (a replay of past batches) enter the
+        logit ``f − log π`` with the policy the discriminator is now trained against, as AIRL's own code does."""
+        k = self.tensor_keys
+        action = self._get(generated, k.action, "generated")
+        log_pi = self.actor.all_options_log_prob(generated, action)
+        generated.set(k.action_log_prob, gather_option(log_pi, self._get(generated, k.option, "generated"), -1))
+        return generated
+
     def expert_logits(self, expert: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-option logits ``[N, K]`` on expert transitions and their option weights (no grad)."""
         k = self.tensor_keys

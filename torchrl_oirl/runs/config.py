@@ -52,6 +52,9 @@ class OIRLTrainingConfig:
         "help": "balanced (generated class weighs as much as the expert's) | paper (the literal sum, which "
                 "biases the reward by -log(1+γ+…))"})
     disc_lr: float = field(default=1e-3, metadata={"help": "discriminator step size (paper: 1e-3)"})
+    disc_replay: int = field(default=0, metadata={
+        "help": "past batches the discriminator also trains against, as many of their transitions as this batch's "
+                "(AIRL's code: fusion; 0 = this batch only, the paper)"})
     seed: int = field(default=0, metadata={"help": "seed"})
     device: str = field(default="cpu", metadata={"help": "device of the networks"})
     logger: str = field(default="csv", metadata={"help": "csv | wandb | none"})
@@ -94,6 +97,9 @@ def validate_training_fields(cfg) -> None:
         raise ValueError(f"options must be distinct, got {cfg.options}")
     if cfg.depth < 0 or cfg.airl_depth < 0:
         raise ValueError(f"depth and airl_depth must be >= 0, got {cfg.depth} and {cfg.airl_depth}")
+    if cfg.disc_replay < 0:
+        raise ValueError(f"disc_replay must be >= 0 (0 trains the discriminator against this batch only), "
+                         f"got {cfg.disc_replay}")
     for name in ("total_frames", "num_demos", "eval_episodes", "disc_steps"):
         if getattr(cfg, name) < 1:
             raise ValueError(f"{name} must be >= 1, got {getattr(cfg, name)}")

@@ -94,7 +94,7 @@ def make_option_posterior(env_name: str, env, num_options: int, actor) -> Option
 def build_oirl(*, env_name: str, demos, num_options: int, depth: int, total_frames: int, seed: int,
                run_dir: str | Path, device: str = "cpu", logger: str = "csv", lookahead_samples: int | None = None,
                disc_steps: int = 1, options: OptionSettings = OptionSettings(), lookahead_weighting: str = "balanced",
-               disc_lr: float = 1e-3, eval_episodes: int = 10, eval_every: int = 10, progress: bool = True,
+               disc_lr: float = 1e-3, disc_replay: int = 0, eval_episodes: int = 10, eval_every: int = 10, progress: bool = True,
                collector: str = "single", num_workers: int = 2, num_envs: int | None = None,
                hparams: dict[str, Any] | None = None, env_fn: Callable[[], EnvBase] | None = None,
                eval_env_fn: Callable[[], EnvBase] | None = None,
@@ -109,8 +109,9 @@ def build_oirl(*, env_name: str, demos, num_options: int, depth: int, total_fram
     is :attr:`OnPolicyConfig.compile` of those settings; ``fixed_horizon``: the default collection and lookahead envs
     run each episode to its time limit (:func:`~torchrl_oirl.runs.common.learner_env_params`); ``action_bound``:
     the learner's Gaussian policies act within ``[−b, b]`` (:func:`~torchrl_oirl.modules.make_option_actor_critic`;
-    ``None``: the env's box); ``loc_bound``: their mean stays inside ``(−b, b)`` (``None``: unbounded); the other
-    arguments are :func:`train_oirl`'s."""
+    ``None``: the env's box); ``loc_bound``: their mean stays inside ``(−b, b)`` (``None``: unbounded);
+    ``disc_replay``: past batches the discriminator also trains against (:class:`DiscriminatorHook`'s
+    ``replay_batches``; 0: this batch only, the paper); the other arguments are :func:`train_oirl`'s."""
     seed_everything(seed)  # before the networks: their initial weights come from torch's generator
     n_envs = num_envs or family_defaults(env_name).num_envs
     learner = learner_env_params(env_name, fixed_horizon)  # the learner's envs; evaluation keeps the env's own rule
@@ -127,7 +128,7 @@ def build_oirl(*, env_name: str, demos, num_options: int, depth: int, total_fram
         lookahead_env_fn=lookahead_env_fn if depth > 0 else None,
     )
     oirl = OIRLLoss(PPOCLoss(actor, critic, **options.loss_kwargs()), disc)
-    hooks = [DiscriminatorHook(d_loss, oirl, demos, steps=disc_steps, lr=disc_lr)]
+    hooks = [DiscriminatorHook(d_loss, oirl, demos, steps=disc_steps, lr=disc_lr, replay_batches=disc_replay)]
     if options.diversity_coeff > 0 and num_options > 1:  # after the discriminator's relabelling
         hooks.append(OptionDiversityHook(make_option_posterior(env_name, env, num_options, actor), actor,
                                          coeff=options.diversity_coeff, reward_key=oirl.tensor_keys.reward))

@@ -63,7 +63,7 @@ def oirl_kwargs(cfg, *, env_name: str, demos, num_options: int, seed: int, run_d
                 total_frames=cfg.total_frames, seed=seed, run_dir=run_dir, device=cfg.device, logger=cfg.logger,
                 lookahead_samples=cfg.lookahead_samples or None, disc_steps=cfg.disc_steps,
                 options=option_settings_from(cfg), lookahead_weighting=cfg.lookahead_weighting,
-                disc_lr=cfg.disc_lr, eval_episodes=min(cfg.eval_episodes, 10),
+                disc_lr=cfg.disc_lr, disc_replay=cfg.disc_replay, eval_episodes=min(cfg.eval_episodes, 10),
                 eval_every=getattr(cfg, "eval_every", 10), progress=cfg.progress, collector=cfg.collector,
                 num_workers=cfg.num_workers, compile=cfg.compile, fixed_horizon=getattr(cfg, "fixed_horizon", False),
                 hparams={**asdict(cfg), **(hparams or {}), "num_options": num_options, "seed": seed})

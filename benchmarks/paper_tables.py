@@ -193,6 +193,12 @@ TABLES = {
                      # bounded before the tanh instead (--loc-bound 5) collapsed as the unbounded one did
                      "learner_action_bound": 0.5,
                      "frames": 1_024_000, "gt_frames": 300_000, "eval_episodes": 100, "metric": "success",
+                     # and BigAnt's ground truth trains on to 1M steps: after 300k its skill composed with the planner
+                     # reached 0.00 on both tasks (12 of 20 BigAntMaze episodes fell, its BigAntGoal return 97-381
+                     # without a trend; results/goal_ant/), no reference. The longer run continues from the 300k
+                     # run's checkpoint (continue_skill_runs); that record stays, out of the table. Amputated Ant's
+                     # 300k composed 0.93 / 0.88 (the paper's 0.98 / 0.86)
+                     "gt_frames_by_body": {"BigAnt": 1_000_000},
                      "compile": True,
                      # beyond the paper, labelled rows of their own (never in the paper's rows): the learners
                      # reach no goal, and on two of three runs measured the learned reward is lowest where the
@@ -237,7 +243,8 @@ def plan() -> list[dict]:
                 for body in spec.get("gt_bodies", ()):  # one locomotion policy per body, every task's cell
                     runs.append({"table": table, "method": "ground truth", "body": body, "source": body,
                                  "targets": [t for ts in spec["tasks"].values() for t in ts if t.startswith(body)],
-                                 "seed": spec["gt_seeds"][i], "frames": spec["gt_frames"],
+                                 "seed": spec["gt_seeds"][i],
+                                 "frames": spec.get("gt_frames_by_body", {}).get(body, spec["gt_frames"]),
                                  **({"init_from": run_key(expert_run(table))} if spec.get("gt_skill_from_expert")
                                     else {})})
         for ext in spec.get("extensions", ()):  # beyond the paper: after its rows
@@ -301,20 +308,39 @@ def skills_to_fine_tune(records: Path) -> set[str]:
     return {r["init_from"] for r in pending_runs(plan(), records, run_key) if r.get("init_from")}
 
 
-def continue_expert_runs(runs: list[dict], run_dir: Path, cache: Path) -> list[str]:
-    """An expert run with a larger budget than an earlier one of the same table, body and seed (its ``frames``
-    raised because the earlier one stayed below the floor) starts from that run's checkpoint — under ``run_dir``
-    or in the run cache, the largest budget first — instead of from scratch: SAC resumes it and trains on to the
-    new budget. Returns ``"<new> from <earlier>"`` per run continued."""
+def _budget_prefix(key: str) -> str:
+    """A run key up to its budget (``"<table>-<method>-<body>-s<seed>-f"``): the runs of one skill at any budget."""
+    return key[: key.rindex("-f") + 2]
+
+
+def skills_to_continue(records: Path) -> set[str]:
+    """Keys of the finished skill runs (an expert or ground-truth SAC run, ``"body"``) that a pending run of the same
+    skill with a larger budget continues from (:func:`continue_skill_runs`): their checkpoints stay in the run cache."""
+    pending = [run_key(r) for r in pending_runs(plan(), records, run_key) if "body" in r]
+    out = set()
+    for path in records.glob("*.json"):  # a shorter budget is no longer in the plan: only its record is left
+        key = path.stem
+        if "-f" in key and any(_budget_prefix(p) == _budget_prefix(key) and p != key and
+                               int(p[len(_budget_prefix(p)):]) > int(key[len(_budget_prefix(key)):]) for p in pending):
+            out.add(key)
+    return out
+
+
+def continue_skill_runs(runs: list[dict], run_dir: Path, cache: Path) -> list[str]:
+    """A skill run (the expert's or a ground truth's SAC skill, ``"body"``) with a larger budget than an earlier one
+    of the same table, method, body and seed (its ``frames`` raised: the expert's because the earlier one stayed below
+    the floor, BigAnt's ground truth because its skill did not compose) starts from that run's checkpoint — under
+    ``run_dir`` or in the run cache, the largest budget first — instead of from scratch: SAC resumes it and trains
+    on to the new budget. Returns ``"<new> from <earlier>"`` per run continued."""
     out = []
     for run in runs:
-        if run["method"] != "expert":
+        if "body" not in run:
             continue
         key = run_key(run)
         if any((d / key / CHECKPOINT).is_file() for d in (run_dir, cache)):
             continue
-        prefix = key[: key.rindex("-f") + 2]  # the key up to its budget: "<table>-expert-<body>-s<seed>-f"
-        earlier = {}  # budget: checkpoint of an earlier run of this expert
+        prefix = _budget_prefix(key)
+        earlier = {}  # budget: checkpoint of an earlier run of this skill
         for d in (cache, run_dir):  # run_dir last: this machine's checkpoint wins over the cached one
             for path in d.glob(f"{prefix}*/{CHECKPOINT.as_posix()}"):
                 budget = path.parents[1].name[len(prefix):]
@@ -1077,7 +1103,10 @@ def _expert_line(table: str, spec: dict, records: list[dict]) -> str:
 
 def report(args) -> None:
     """RESULTS.md: each table in the paper's layout (rows: methods, columns: targets), partial until complete."""
-    records = load_records(args.records)
+    planned = {run_key(r) for r in plan()}
+    everything = load_records(args.records)
+    records = [r for r in everything if run_key(r) in planned]
+    superseded = [r for r in everything if run_key(r) not in planned]  # a budget since raised: kept, not tabled
     done = {run_key(r) for r in records}
     lines = ["# Results: the paper's tables, re-run", "",
              "Produced by `benchmarks/paper_tables.py --report` from the run records in `results/paper_tables/records/` "
@@ -1098,8 +1127,14 @@ def report(args) -> None:
         if spec.get("learner_action_bound"):
             horizon += f", the learners acting within ±{spec['learner_action_bound']:g} (their demonstrations' range)"
         lines += [f"## {table} table ({metric} on the target, direct policy transfer) — {state}", "",
-                  f"Budget: {spec['frames']} steps per oIRL/AIRL run{horizon}, {spec['gt_frames']} for ground truth; "
-                  f"{spec['eval_episodes']} evaluation episodes per seed.", ""]
+                  f"Budget: {spec['frames']} steps per oIRL/AIRL run{horizon}, {spec['gt_frames']} for ground truth"
+                  + "".join(f" ({body}: {frames})" for body, frames in spec.get("gt_frames_by_body", {}).items())
+                  + f"; {spec['eval_episodes']} evaluation episodes per seed.", ""]
+        old = [r for r in superseded if r["table"] == table]
+        if old:
+            lines += ["Records of runs whose budget the plan has since raised (kept as measured, not in the table): "
+                      + "; ".join(f"`{run_key(r)}`" + "".join(f", {env} {c[key]:.2f}" for env, c in r["evals"].items()
+                                                               if key in c) for r in old), ""]
         if "expert" in spec:
             lines += [_expert_line(table, spec, records), ""]
         rows = [r for r in records if r["table"] == table and not is_reward_transfer(r) and not is_extension(r)]
@@ -1170,7 +1205,7 @@ def prepare_pending(args, started: set[str] = frozenset(), *, quiet: bool = Fals
             sources.remove(source)
     for source in sources:
         expert_demonstrations(source, source, 50, 0)  # fill the demo cache before the workers share it
-    for line in continue_expert_runs(pending, args.run_dir, args.run_cache):
+    for line in continue_skill_runs(pending, args.run_dir, args.run_cache):
         print(f"continuing {line}", flush=True)
     # the skills the ground-truth runs fine-tune: their expert run's final checkpoint, from the run cache
     restore_checkpoints([r for r in pending if r.get("init_from")], lambda r: r["init_from"], args.run_dir,
@@ -1232,8 +1267,11 @@ def main(argv=None) -> None:
         print(f"bundled {len(bundle_finished(args.records, args.run_dir, args.policies))} run(s) into {args.policies}")
         return
     if args.stash:
-        keep = unbundled_experts(args.records) | skills_to_fine_tune(args.records)
-        stashed = stash_checkpoints(plan(), args.records, run_key, args.run_dir, args.run_cache, keep=keep.__contains__)
+        keep = unbundled_experts(args.records) | skills_to_fine_tune(args.records) | skills_to_continue(args.records)
+        # the plan's runs, and the finished shorter runs a raised budget continues from (no longer in the plan)
+        earlier = [json.loads((args.records / f"{k}.json").read_text()) for k in sorted(skills_to_continue(args.records))]
+        stashed = stash_checkpoints(plan() + earlier, args.records, run_key, args.run_dir, args.run_cache,
+                                    keep=keep.__contains__)
         pending = pending_runs(plan(), args.records, run_key)
         carry_skill_snapshots(pending, args.run_dir, args.run_cache)
         drop_skill_snapshots([r for r in plan() if r not in pending], args.run_cache)

@@ -35,9 +35,41 @@ def test_hierarchical_ground_truth_is_one_locomotion_run_per_body():
     gt = [r for r in paper_tables.plan() if r["table"] == "hierarchical" and r["method"] == "ground truth"]
     assert {r["body"]: r["targets"] for r in gt} == {
         "BigAnt": ["BigAntMaze", "BigAntPush"], "AmputatedAnt": ["AmputatedAntMaze", "AmputatedAntPush"]}
-    assert paper_tables.run_key(gt[0]) == "hierarchical-ground_truth-BigAnt-s0-f300000"
+    # BigAnt's budget raised (its 300k skill did not compose), Amputated Ant's not
+    assert [paper_tables.run_key(r) for r in gt] == ["hierarchical-ground_truth-BigAnt-s0-f1000000",
+                                                      "hierarchical-ground_truth-AmputatedAnt-s0-f300000"]
     # each fine-tunes the demonstrators' skill: the table's expert run's
     assert all(r["init_from"] == "hierarchical-expert-Ant-s0-f1200000" for r in gt)
+
+
+def test_a_ground_truth_skill_with_a_raised_budget_continues_from_the_earlier_run(tmp_path, capsys):
+    big = next(r for r in paper_tables.plan() if r["method"] == "ground truth" and r.get("body") == "BigAnt")
+    earlier = {**big, "frames": 300_000}
+    records, run_dir, cache = tmp_path / "records", tmp_path / "runs", tmp_path / "cache"
+    records.mkdir()
+    old_key = paper_tables.run_key(earlier)
+    cell = {"return_mean": 1.0, "return_std": 0.0, "episodes": 100, "success": 0.0}
+    (records / f"{old_key}.json").write_text(json.dumps({**earlier, "evals": {t: cell for t in big["targets"]}}))
+    (run_dir / old_key / "checkpoints").mkdir(parents=True)
+    (run_dir / old_key / "checkpoints" / "latest.pt").write_bytes(b"BigAnt skill at 300k")
+    # the finished shorter run's checkpoint stays in the run cache while the longer one is pending
+    assert old_key in paper_tables.skills_to_continue(records)
+    paper_tables.main(["--stash", "--records", str(records), "--run-dir", str(run_dir), "--run-cache", str(cache)])
+    assert (cache / old_key / "checkpoints" / "latest.pt").read_bytes() == b"BigAnt skill at 300k"
+    fresh = tmp_path / "fresh"
+    assert paper_tables.continue_skill_runs([big], fresh, cache) == [f"{paper_tables.run_key(big)} from {old_key}"]
+    assert (fresh / paper_tables.run_key(big) / "checkpoints" / "latest.pt").read_bytes() == b"BigAnt skill at 300k"
+    # its record is kept as measured, named in the report, out of the table's ground-truth row
+    amputated = next(r for r in paper_tables.plan() if r["method"] == "ground truth" and r.get("body") == "AmputatedAnt")
+    (records / f"{paper_tables.run_key(amputated)}.json").write_text(json.dumps(
+        {**amputated, "evals": {t: dict(cell, success=0.9) for t in amputated["targets"]}}))
+    out = tmp_path / "RESULTS.md"
+    paper_tables.main(["--report", "--records", str(records), "--out", str(out)])
+    text = out.read_text()
+    assert f"`{old_key}`, BigAntMaze 0.00, BigAntPush 0.00" in text
+    assert "300000 for ground truth (BigAnt: 1000000)" in text
+    gt_line = next(line for line in text.splitlines() if line.startswith("| ground truth | "))
+    assert gt_line.count("– (n=0)") == 2 and gt_line.count("0.90 (n=1)") == 2  # BigAnt's cells wait for the 1M run
 
 
 def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_body(tmp_path, monkeypatch):
@@ -301,11 +333,11 @@ def test_an_expert_run_below_the_floor_is_continued_by_a_longer_one(tmp_path, mo
 
     longer = {**run, "frames": 2 * run["frames"]}
     fresh = tmp_path / "fresh"  # a fresh machine: only the cache
-    assert paper_tables.continue_expert_runs([longer], fresh, cache) == [
+    assert paper_tables.continue_skill_runs([longer], fresh, cache) == [
         f"{paper_tables.run_key(longer)} from {key}"]
     assert (fresh / paper_tables.run_key(longer) / "checkpoints" / "latest.pt").read_bytes() == b"skill at 1M"
-    assert paper_tables.continue_expert_runs([longer], fresh, cache) == []  # it has its own checkpoint now
-    assert paper_tables.continue_expert_runs([run], tmp_path / "other", cache) == []  # its own cache restores it
+    assert paper_tables.continue_skill_runs([longer], fresh, cache) == []  # it has its own checkpoint now
+    assert paper_tables.continue_skill_runs([run], tmp_path / "other", cache) == []  # its own cache restores it
 
     (records / f"{key}.json").write_text(json.dumps({**run, "evals": {}, "bundled": ["AntMaze", "AntPush"]}))
     paper_tables.main(["--stash", *args])  # every expert bundled: nothing left to continue ...

@@ -207,7 +207,7 @@ TABLES = {
                      # as many old paths as new per fit, from a buffer of 100), which the paper does not mention;
                      # here the last 10 batches' transitions (DiscriminatorHook(replay_batches=10), ~Fu's buffer
                      # of 10 iterations' halves)
-                     "extensions": ({"method": "AIRL", "source": "AntMaze", "seeds": (0,), "disc_replay": 10},),
+                     "extensions": ({"method": "AIRL", "source": "AntMaze", "seeds": (0, 1, 2), "disc_replay": 10},),
                      # complexResults: AIRL / oIRL-2 / oIRL-4 / ground truth, success rate on the target
                      "paper": {"BigAntMaze": (0.28, 0.62, 0.55, 0.96), "AmputatedAntMaze": (0.14, 0.29, 0.31, 0.98),
                                "BigAntPush": (0.02, 0.46, 0.55, 0.90), "AmputatedAntPush": (0.17, 0.34, 0.41, 0.86)}},

@@ -102,6 +102,9 @@ def main(argv=None) -> dict:
     p.add_argument("--action-scale", type=float, default=1.0, help=(
         "the composed expert's gain on its actions, in (0, 1] (WaypointExpert's action_scale: a gentler gait of the "
         "same skill)"))
+    p.add_argument("--maze-scaling", type=float, default=None, help=(
+        "the composed tasks' cell size in metres (default: each task's own, Ant-Maze 3, Ant-Push 8): wider corridors "
+        "tell a gait that falls by itself from one that falls on the walls"))
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--task-episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=123)
@@ -110,6 +113,8 @@ def main(argv=None) -> dict:
         "episode per env)"))
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
+    if args.maze_scaling is not None and not args.maze_scaling > 0:
+        p.error(f"--maze-scaling must be > 0 (metres per cell), got {args.maze_scaling}")
     if not 0.0 < args.action_scale <= 1.0:
         p.error(f"--action-scale must be in (0, 1] (the actions stay in the env's [-1, 1] box), got {args.action_scale}")
     set_threads(1)
@@ -135,15 +140,16 @@ def main(argv=None) -> dict:
            "endings": res["endings"], "episodes": args.episodes, "tasks": {}, "commit": git_head(), "command": command_line()}
     for task in args.tasks:
         name = f"{body_prefix(args.body)}{task}"
-        maze = make_training_env(name, 1, num_envs=10, seed=args.seed)
+        scaling = {} if args.maze_scaling is None else {"maze_scaling": args.maze_scaling}
+        maze = make_training_env(name, 1, num_envs=10, seed=args.seed, **scaling)
         planner = WaypointPlanner.for_env(maze, lookahead=args.lookahead)
         expert = WaypointExpert(planner, actor, action_scale=args.action_scale)
         r = evaluate_success(maze, expert, args.task_episodes, deterministic=True)
         out["tasks"][name] = {"success_rate": r["success_rate"], "length_mean": float(r["lengths"].float().mean()),
                               "episodes": args.task_episodes, "endings": r["endings"], "lookahead": planner.lookahead,
-                              "action_scale": args.action_scale}
+                              "action_scale": args.action_scale, "maze_scaling": planner.maze_scaling}
         if args.where_failures:
-            one_each = make_training_env(name, 1, num_envs=args.task_episodes, seed=args.seed)
+            one_each = make_training_env(name, 1, num_envs=args.task_episodes, seed=args.seed, **scaling)
             out["tasks"][name]["failures"] = where_failures(one_each, expert)
     emit(out, args.out)
     return out

@@ -80,3 +80,11 @@ def test_checkpoint_measured_with_failures(tmp_path):
     assert snap["frames"] == out["frames"] == 200
     assert (snap["success_rate"], snap["tasks"]["AntPush"]["endings"]) == (
         out["success_rate"], out["tasks"]["AntPush"]["endings"])
+    # the composed task in wider corridors: the env and the planner take the scaling
+    wide = goal_ant_checkpoint.main([str(run_dir / "checkpoints" / "latest.pt"), "--healthy-reward", "1.0",
+                                     "--episodes", "2", "--task-episodes", "2", "--tasks", "AntMaze",
+                                     "--maze-scaling", "4.5"])
+    assert wide["tasks"]["AntMaze"]["maze_scaling"] == 4.5
+    assert out["tasks"]["AntPush"]["maze_scaling"] == 8.0  # the task's own by default
+    with pytest.raises(SystemExit):
+        goal_ant_checkpoint.main([str(run_dir / "checkpoints" / "latest.pt"), "--maze-scaling", "0"])

@@ -201,8 +201,9 @@ TABLES = {
                      "gt_frames_by_body": {"BigAnt": 1_000_000},
                      "compile": True,
                      # beyond the paper, labelled rows of their own (never in the paper's rows): the learners
-                     # reach no goal, and on two of three runs measured the learned reward is lowest where the
-                     # learner's own states are (results/hierarchical_diagnostics/). AIRL's reference code trains
+                     # reach no goal, and the learned reward's shape tracks where the learner's own states are
+                     # (results/hierarchical_diagnostics/: a discriminator against the current policy only, the
+                     # question this row asks; its answer is in the same README). AIRL's reference code trains
                      # its discriminator against a replay of past policies' paths (fusion=True in its Ant scripts:
                      # as many old paths as new per fit, from a buffer of 100), which the paper does not mention;
                      # here the last 10 batches' transitions (DiscriminatorHook(replay_batches=10), ~Fu's buffer

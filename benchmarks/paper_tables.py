@@ -314,10 +314,12 @@ def _budget_prefix(key: str) -> str:
     return key[: key.rindex("-f") + 2]
 
 
-def skills_to_continue(records: Path) -> set[str]:
+def skills_to_continue(records: Path, run_dir: Path | None = None) -> set[str]:
     """Keys of the finished skill runs (an expert or ground-truth SAC run, ``"body"``) that a pending run of the same
-    skill with a larger budget continues from (:func:`continue_skill_runs`): their checkpoints stay in the run cache."""
-    pending = [run_key(r) for r in pending_runs(plan(), records, run_key) if "body" in r]
+    skill with a larger budget continues from (:func:`continue_skill_runs`): their checkpoints stay in the run cache
+    until that run has a checkpoint of its own (under ``run_dir``, when given)."""
+    pending = [run_key(r) for r in pending_runs(plan(), records, run_key) if "body" in r
+               and not (run_dir is not None and (run_dir / run_key(r) / CHECKPOINT).is_file())]
     out = set()
     for path in records.glob("*.json"):  # a shorter budget is no longer in the plan: only its record is left
         key = path.stem
@@ -1268,9 +1270,12 @@ def main(argv=None) -> None:
         print(f"bundled {len(bundle_finished(args.records, args.run_dir, args.policies))} run(s) into {args.policies}")
         return
     if args.stash:
-        keep = unbundled_experts(args.records) | skills_to_fine_tune(args.records) | skills_to_continue(args.records)
-        # the plan's runs, and the finished shorter runs a raised budget continues from (no longer in the plan)
-        earlier = [json.loads((args.records / f"{k}.json").read_text()) for k in sorted(skills_to_continue(args.records))]
+        keep = (unbundled_experts(args.records) | skills_to_fine_tune(args.records)
+                | skills_to_continue(args.records, args.run_dir))
+        # the plan's runs, and the finished runs of budgets since raised (no longer in the plan): stashed while a
+        # longer run continues from them (keep), else their cached checkpoints dropped like any finished run's
+        planned = {run_key(r) for r in plan()}
+        earlier = [json.loads(p.read_text()) for p in sorted(args.records.glob("*.json")) if p.stem not in planned]
         stashed = stash_checkpoints(plan() + earlier, args.records, run_key, args.run_dir, args.run_cache,
                                     keep=keep.__contains__)
         pending = pending_runs(plan(), args.records, run_key)

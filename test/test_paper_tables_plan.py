@@ -59,6 +59,10 @@ def test_a_ground_truth_skill_with_a_raised_budget_continues_from_the_earlier_ru
     fresh = tmp_path / "fresh"
     assert paper_tables.continue_skill_runs([big], fresh, cache) == [f"{paper_tables.run_key(big)} from {old_key}"]
     assert (fresh / paper_tables.run_key(big) / "checkpoints" / "latest.pt").read_bytes() == b"BigAnt skill at 300k"
+    # once the longer run has its own checkpoint, the shorter one's leaves the cache
+    assert paper_tables.skills_to_continue(records, fresh) == set()
+    paper_tables.main(["--stash", "--records", str(records), "--run-dir", str(fresh), "--run-cache", str(cache)])
+    assert not (cache / old_key).exists() and (cache / paper_tables.run_key(big) / "checkpoints" / "latest.pt").is_file()
     # its record is kept as measured, named in the report, out of the table's ground-truth row
     amputated = next(r for r in paper_tables.plan() if r["method"] == "ground truth" and r.get("body") == "AmputatedAnt")
     (records / f"{paper_tables.run_key(amputated)}.json").write_text(json.dumps(

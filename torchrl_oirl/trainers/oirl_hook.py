@@ -37,7 +37,9 @@ class DiscriminatorHook:
             recomputed under the current policy (:meth:`RecursiveDiscriminatorLoss.rescore`): AIRL's reference
             code's ``fusion=True`` (a buffer of past policies' paths, as many old as new per fit), so the
             discriminator does not tell the expert from the latest policy alone. The replay is part of
-            :meth:`state_dict`: a resumed run draws from the same past.
+            :meth:`state_dict`, so a resumed run draws from the same past, and its checkpoints grow with it: on
+            Ant-Maze ~0.9 kB a transition, ~2.1 kB with the lookahead's simulator state (depth > 0) — 18 / 43 MB
+            for 10 batches of 2,048.
     """
 
     name = "discriminator"

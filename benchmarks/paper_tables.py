@@ -221,6 +221,15 @@ with the package (:func:`bundle_policy`): ``recipes/oirl_ant.py`` evaluates the 
 (``reward_along_route.py``, ``reward_retrain.py``) and reviewers measure a finished run on any machine."""
 
 
+def _learner(table: str, method: str, source: str, seed: int, **extra) -> dict:
+    """An oIRL/AIRL run of ``table`` on ``source`` (its targets, budget and, where the table sets them, fixed horizon
+    and action bound), with ``extra`` (an extension's setting) after them."""
+    spec = TABLES[table]
+    return {"table": table, "method": method, "source": source, "targets": spec["tasks"][source], "seed": seed,
+            "frames": spec["frames"], **({"fixed_horizon": True} if spec.get("learner_fixed_horizon") else {}),
+            **({"action_bound": spec["learner_action_bound"]} if spec.get("learner_action_bound") else {}), **extra}
+
+
 def plan() -> list[dict]:
     """Every run, the maze table first; within a table seed by seed, so early records cover every row."""
     runs = []
@@ -230,12 +239,7 @@ def plan() -> list[dict]:
         for i in range(max(len(spec["seeds"]), len(spec["gt_seeds"]))):
             for source, targets in spec["tasks"].items():
                 if i < len(spec["seeds"]):
-                    for method in METHODS:
-                        runs.append({"table": table, "method": method, "source": source, "targets": targets,
-                                     "seed": spec["seeds"][i], "frames": spec["frames"],
-                                     **({"fixed_horizon": True} if spec.get("learner_fixed_horizon") else {}),
-                                     **({"action_bound": spec["learner_action_bound"]}
-                                        if spec.get("learner_action_bound") else {})})
+                    runs += [_learner(table, method, source, spec["seeds"][i]) for method in METHODS]
                 if i < len(spec["gt_seeds"]) and "gt_bodies" not in spec:
                     for target in targets:
                         runs.append({"table": table, "method": "ground truth", "source": source, "targets": [target],
@@ -249,13 +253,8 @@ def plan() -> list[dict]:
                                  **({"init_from": run_key(expert_run(table))} if spec.get("gt_skill_from_expert")
                                     else {})})
         for ext in spec.get("extensions", ()):  # beyond the paper: after its rows
-            for seed in ext["seeds"]:
-                runs.append({"table": table, "method": ext["method"], "source": ext["source"],
-                             "targets": spec["tasks"][ext["source"]], "seed": seed, "frames": spec["frames"],
-                             **({"fixed_horizon": True} if spec.get("learner_fixed_horizon") else {}),
-                             **({"action_bound": spec["learner_action_bound"]} if spec.get("learner_action_bound")
-                                else {}),
-                             "disc_replay": ext["disc_replay"]})
+            runs += [_learner(table, ext["method"], ext["source"], seed, disc_replay=ext["disc_replay"])
+                     for seed in ext["seeds"]]
         rt = spec.get("reward_transfer")
         for seed in (rt["seeds"] if rt else ()):  # after the source runs they start from
             for source, targets in spec["tasks"].items():
@@ -323,8 +322,8 @@ def skills_to_continue(records: Path, run_dir: Path | None = None) -> set[str]:
     out = set()
     for path in records.glob("*.json"):  # a shorter budget is no longer in the plan: only its record is left
         key = path.stem
-        if "-f" in key and any(_budget_prefix(p) == _budget_prefix(key) and p != key and
-                               int(p[len(_budget_prefix(p)):]) > int(key[len(_budget_prefix(key)):]) for p in pending):
+        if "-f" in key and any(_budget_prefix(p) == _budget_prefix(key)
+                               and int(p[len(_budget_prefix(p)):]) > int(key[len(_budget_prefix(key)):]) for p in pending):
             out.add(key)
     return out
 
@@ -370,9 +369,10 @@ def is_extension(run: dict) -> bool:
     return bool(run.get("disc_replay"))
 
 
-def extension_row(run: dict) -> str:
-    """The row name of an extension run: its method and what it changes, e.g. ``AIRL, discriminator replay 10``."""
-    return f"{run['method']}, discriminator replay {run['disc_replay']}"
+def extension_row(run: dict, method: str | None = None) -> str:
+    """The row name of an extension run: its method (``method``: another name of it, e.g. the bundle's
+    ``AIRL (K=1, depth 0)``) and what it changes, e.g. ``AIRL, discriminator replay 10``."""
+    return f"{method or run['method']}, discriminator replay {run['disc_replay']}"
 
 
 def source_run(run: dict) -> dict:
@@ -675,7 +675,7 @@ def bundle_policy(run: dict, actor, arch: dict, record: dict, policies: Path, di
     gt = run["method"] == "ground truth"
     row = GROUND_TRUTH_ROW if gt else method_name(*METHODS[run["method"]])
     if is_extension(run):  # a row of its own, without the paper's figure
-        row += f", discriminator replay {run['disc_replay']}"
+        row = extension_row(run, row)
     trained_on = run["targets"][0] if gt else run["source"]
     paper = {} if is_extension(run) else TABLES[run["table"]]["paper"]  # the paper's figure of this row, beside ours
     meta = {"run": run_key(run), "table": run["table"], "source": run["source"], "trained_on": trained_on,

@@ -6,7 +6,7 @@ from typing import Callable
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from tensordict.utils import NestedKey
+from tensordict.utils import NestedKey, unravel_key
 from torch import distributions as D
 from torch.nn.functional import softplus
 from torchrl.envs import EnvBase
@@ -199,14 +199,10 @@ class RecursiveDiscriminatorLoss(OIRLLossModule):
         the terminal flag, the next observations and, with a lookahead, the simulator state it restarts from —
         what a store of past transitions must keep (:class:`~torchrl_oirl.trainers.DiscriminatorHook`'s replay)."""
         k = self.tensor_keys
-
-        def under_next(key: NestedKey) -> tuple:
-            return ("next", *((key,) if isinstance(key, str) else key))
-
         obs = list(self.actor.keys.observation_keys)
         state = self.lookahead.state_keys_for() if self.depth > 0 else []
-        return [*obs, k.action, k.option, k.action_log_prob, k.terminated, *map(under_next, obs),
-                *map(under_next, state)]
+        return [*obs, k.action, k.option, k.action_log_prob, k.terminated,
+                *(unravel_key(("next", key)) for key in (*obs, *state))]
 
     @torch.no_grad()
     def rescore(self, generated: TensorDictBase) -> TensorDictBase:

@@ -67,7 +67,7 @@ from pathlib import Path
 
 from _common import ROOT, command_line, git_head, set_threads
 from run_plan import (CHECKPOINT, append_manifest, load_records, pending_runs, remove_empty_dirs, restore_checkpoints,
-                      run_workers, stash_checkpoints, write_json_atomic)
+                      run_workers, stash_checkpoints, stops_with_parent, write_json_atomic)
 
 from torchrl_oirl.data.demos import atomic_file
 from torchrl_oirl.experts.store import EXPERT_DIR, bundled_experts, expert_path
@@ -495,7 +495,7 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> tuple[dict, 
                     "--checkpoint-every", "10000", "--final-episodes", str(episodes), "--run-dir", str(where),
                     "--export", str(skill), "--snapshot-every", str(selection["every"]),
                     *(["--init-from", str(where.parent / run["init_from"] / CHECKPOINT)] if run.get("init_from") else [])],
-                   check=True, cwd=ROOT)
+                   check=True, cwd=ROOT, **stops_with_parent())
     candidates = [p for n, p in skill_snapshots(where) if in_selection_window(run, n)]
     composed_dir = where / "composed"
     subprocess.run([sys.executable, str(ROOT / "recipes" / "train_goal_ant.py"), "--body", body,
@@ -504,7 +504,7 @@ def composed_waypoint_run(run: dict, where: Path, episodes: int) -> tuple[dict, 
                     "--select-episodes", str(selection["episodes"]),
                     "--action-scales", *map(str, TABLES[run["table"]]["skill_action_scales"]),
                     "--progress", "false", "--evaluate-composed", *tasks, "--composed-episodes", str(episodes),
-                    "--export-composed", str(composed_dir)], check=True, cwd=ROOT)
+                    "--export-composed", str(composed_dir)], check=True, cwd=ROOT, **stops_with_parent())
     results = json.loads((composed_dir / "results.json").read_text())
     composed = results["composed"]
     return {env: {"success": composed[env]["success_rate"], "return_mean": composed[env]["return_mean"],

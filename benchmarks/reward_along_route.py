@@ -33,7 +33,11 @@ compares, per bin, the log ratio of the expert's share of states to the learner'
 training envs' rule (``fixed_horizon``), the states the discriminator was trained against, not the deterministic
 evaluation's — with what the position alone pays (``g_by_position``) and with the binned ``g`` on the expert's states:
 Spearman's rank correlation over the bins both sides visit, per head. High: the reward's shape along the route is
-where the learner has not been (it moves as the learner does); near 0 or negative: it is not. ``learner_sampled``
+where the learner has not been (it moves as the learner does); near 0 or negative: it is not. Over the bins both
+visit leaves out the stretch only the expert reaches, past the learner's frontier, where the ratio is highest;
+``occupancy.smoothed`` adds one state to every bin of both sides first and correlates over every bin the expert
+visits. ``learner_frontier_bin`` (the last bin with ≥ 1 % of the sampled learner's states) and
+``g_by_position_lowest_bin`` (per head) say where the position part is lowest against how far the learner gets. ``learner_sampled``
 holds those sampled states' binned ``g``, their position split and on Ant-Push ``g_block_at_start``, as the other sides.
 
 Writes the JSON (``--out``) and a plot beside it (``.png``: ``g`` per head against route progress, both sides, with
@@ -103,10 +107,35 @@ def spread(values: list) -> list[float] | None:
     return (present.max(0).values - present.min(0).values).tolist()
 
 
-def occupancy_log_ratio(expert_count: list[int], learner_count: list[int]) -> list[float | None]:
-    """Per bin ``log(expert's share of its states / learner's share of its)``; ``None`` where either side has none."""
-    e_total, l_total = sum(expert_count), sum(learner_count)
-    return [math.log((e / e_total) / (n / l_total)) if e and n else None for e, n in zip(expert_count, learner_count)]
+def occupancy_log_ratio(expert_count: list[int], learner_count: list[int], pseudo_count: float = 0.0
+                        ) -> list[float | None]:
+    """Per bin ``log(expert's share of its states / learner's share of its)``; ``None`` where either side has none.
+
+    With ``pseudo_count`` > 0 every bin's count is raised by it first (additive smoothing), so the bins only the
+    expert visits count too — as the highest ratios, which is what they are — and only bins the expert never
+    visits stay ``None``: without it the comparison leaves out exactly the stretch past the learner's frontier."""
+    if pseudo_count < 0:
+        raise ValueError(f"pseudo_count must be >= 0, got {pseudo_count}.")
+    bins = len(expert_count)
+    e_total, l_total = sum(expert_count) + pseudo_count * bins, sum(learner_count) + pseudo_count * bins
+    return [math.log(((e + pseudo_count) / e_total) / ((n + pseudo_count) / l_total))
+            if e and (n or pseudo_count) else None for e, n in zip(expert_count, learner_count)]
+
+
+def frontier_bin(count: list[int], share: float = 0.01) -> int | None:
+    """The last bin holding at least ``share`` of a side's states — how far along the route it gets as a rule
+    (a few stray states further on do not move it); ``None`` for a side with no states."""
+    total = sum(count)
+    held = [b for b, n in enumerate(count) if total and n >= share * total]
+    return held[-1] if held else None
+
+
+def lowest_bin(values: list) -> list[int | None]:
+    """Per head, the bin where ``values`` (per bin: a number or one per head; ``None`` for none) is lowest."""
+    present = [(b, v if isinstance(v, list) else [v]) for b, v in enumerate(values) if v is not None]
+    if not present:
+        return [None]
+    return [min(present, key=lambda bv: bv[1][k])[0] for k in range(len(present[0][1]))]
 
 
 def ranks(x: torch.Tensor) -> torch.Tensor:
@@ -227,6 +256,7 @@ def main(argv=None) -> dict:
                                    **learner_env_params(run["source"], run.get("fixed_horizon", False)))
     sampled = side(torch.cat(res_sampled["key_traces"]), True)
     ratio = occupancy_log_ratio(expert["count"], sampled["count"])
+    smoothed = occupancy_log_ratio(expert["count"], sampled["count"], pseudo_count=1.0)
     out = {"command": command_line(), "commit": git_head(), "run": args.run, "frames_done": learner["frames"],
            "loaded_from": learner["loaded_from"], "num_options": actor.num_options, "bin_edges": edges.tolist(),
            "expert": expert,
@@ -235,7 +265,13 @@ def main(argv=None) -> dict:
            "learner_sampled": {**sampled, "episodes": args.episodes, "fixed_horizon": run.get("fixed_horizon", False)},
            "occupancy": {"log_ratio": ratio, "vs_g_by_position": rank_correlation(ratio, expert["g_by_position"]),
                          "vs_expert_g": rank_correlation(ratio, expert["g"]),
-                         "bins": sum(r is not None for r in ratio)},
+                         "bins": sum(r is not None for r in ratio),
+                         "smoothed": {"pseudo_count": 1.0, "log_ratio": smoothed,
+                                      "vs_g_by_position": rank_correlation(smoothed, expert["g_by_position"]),
+                                      "vs_expert_g": rank_correlation(smoothed, expert["g"]),
+                                      "bins": sum(r is not None for r in smoothed)},
+                         "learner_frontier_bin": frontier_bin(sampled["count"]),
+                         "g_by_position_lowest_bin": lowest_bin(expert["g_by_position"])},
            "spread": {side: {name: spread(part[name]) for name in ("g", "g_by_position", "g_by_rest")}
                       for side, part in (("expert", expert), ("learner", own), ("learner_sampled", sampled))}}
     emit(out, args.out)

@@ -22,9 +22,33 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 __all__ = ["write_json_atomic", "pending_runs", "run_workers", "append_manifest", "load_records",
-           "stash_checkpoints", "restore_checkpoints", "remove_empty_dirs"]
+           "stash_checkpoints", "restore_checkpoints", "remove_empty_dirs", "stops_with_parent"]
 
 CHECKPOINT = Path("checkpoints") / "latest.pt"  # a run's checkpoint, relative to its run directory
+
+
+def _stop_with(parent: int) -> None:
+    import ctypes
+    import signal
+
+    # prctl(PR_SET_PDEATHSIG = 1, SIGTERM): the kernel sends it when the process that forked this one exits
+    if ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0) != 0:
+        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+    if os.getppid() != parent:  # the parent died before the prctl took hold: nothing would signal this one
+        os._exit(1)
+
+
+def stops_with_parent() -> dict:
+    """``subprocess`` keyword arguments that make a run's child process stop (SIGTERM) when the process that started
+    it exits, however it exits (Linux: ``prctl(PR_SET_PDEATHSIG)``; elsewhere none). A plan's driver starts its
+    workers so, and a worker its training processes: stopping either stops everything under it, instead of leaving
+    a training process on a run directory that the next driver would train on too. The checkpoints they write are
+    atomic, so what is lost is at most the steps since the last one."""
+    if not sys.platform.startswith("linux"):
+        return {}
+    import functools
+
+    return {"preexec_fn": functools.partial(_stop_with, os.getpid())}
 
 
 def write_json_atomic(path: Path, obj) -> None:
@@ -125,7 +149,8 @@ def run_workers(script: str, runs: Sequence[dict], key: Callable[[dict], str], *
             started.add(key(run))
             cmd = [sys.executable, script, "--one", json.dumps(run), *extra_args]
             log = open(log_dir / f"{key(run)}.log", "a")
-            active.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=cwd), run, log))
+            active.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=cwd, **stops_with_parent()),
+                           run, log))
             print(f"started  {key(run)}", flush=True)
         time.sleep(poll_s)
         for item in list(active):

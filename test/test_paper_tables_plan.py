@@ -1,6 +1,8 @@
 """benchmarks/paper_tables.py's plan: every cell of every table has its runs, keys are unique, the report
 marks what is missing as partial."""
 import json
+import os
+import signal
 import sys
 from pathlib import Path
 
@@ -88,7 +90,7 @@ def test_hierarchical_ground_truth_is_the_experts_construction_on_the_target_bod
     gt = next(r for r in paper_tables.plan() if r["table"] == "hierarchical" and r.get("body") == "AmputatedAnt")
     calls = []
 
-    def fake_run(cmd, check, cwd):
+    def fake_run(cmd, check, cwd, **kwargs):
         calls.append(cmd[1:])
         if cmd[1].endswith("train_goal_ant.py"):
             out = Path(cmd[cmd.index("--run-dir") + 1])
@@ -533,6 +535,47 @@ def test_workers_take_runs_that_became_possible_while_others_ran(tmp_path):
     assert done == [("a", 0), ("b", 1), ("c", 0)]
     assert calls == [["a"], ["a", "b"], ["a", "b", "c"]]
     assert all((tmp_path / k).read_text() == "done" for k in "abc")
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, dead but not yet reaped by whoever adopted it, does not)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+@pytest.mark.parametrize("tied", [True, False])
+def test_a_runs_child_stops_when_the_process_that_started_it_is_killed(tmp_path, tied):
+    """A worker killed outright (SIGKILL: no handler of its own runs) takes its training process with it when it
+    started it with ``stops_with_parent()``; without, the child lives on (what the test would miss otherwise)."""
+    import subprocess
+    import time
+
+    parent = tmp_path / "parent.py"
+    parent.write_text(
+        "import subprocess, sys, time\n"
+        f"sys.path.insert(0, {str(Path(__file__).resolve().parents[1] / 'benchmarks')!r})\n"
+        "from run_plan import stops_with_parent\n"
+        "kw = stops_with_parent() if sys.argv[1] == 'tied' else {}\n"
+        "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(120)'], **kw)\n"
+        "print(child.pid, flush=True)\n"
+        "time.sleep(120)\n")
+    proc = subprocess.Popen([sys.executable, str(parent), "tied" if tied else "free"], stdout=subprocess.PIPE,
+                            text=True)
+    child = int(proc.stdout.readline())
+    try:
+        assert _alive(child)
+        proc.kill()
+        proc.wait()
+        deadline = time.monotonic() + (10.0 if tied else 1.0)  # a tied child ends within milliseconds
+        while _alive(child) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _alive(child) is not tied
+    finally:
+        if _alive(child):
+            os.kill(child, signal.SIGKILL)
 
 
 def test_the_driver_replans_for_runs_released_while_it_runs(tmp_path, monkeypatch):

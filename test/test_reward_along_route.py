@@ -61,6 +61,26 @@ def test_occupancy_log_ratio_compares_shares_and_skips_bins_one_side_never_visit
     assert ratio[2] is None and ratio[1] == pytest.approx(math.log(0.3 / 0.25))
 
 
+def test_smoothed_occupancy_log_ratio_counts_the_bins_only_the_expert_visits():
+    expert, learner = [10, 30, 0, 60], [50, 50, 0, 0]  # the learner never gets past bin 1; nobody is in bin 2
+    ratio = reward_along_route.occupancy_log_ratio(expert, learner, pseudo_count=1.0)
+    assert ratio[2] is None  # the expert never there: no ratio, smoothed or not
+    assert ratio[0] == pytest.approx(math.log((11 / 104) / (51 / 104)))
+    assert ratio[3] == pytest.approx(math.log((61 / 104) / (1 / 104)))  # only the expert's: the highest ratio
+    assert ratio[3] > ratio[1] > ratio[0]
+    assert reward_along_route.occupancy_log_ratio(expert, learner)[3] is None  # unsmoothed: left out
+    with pytest.raises(ValueError, match="pseudo_count"):
+        reward_along_route.occupancy_log_ratio(expert, learner, pseudo_count=-1.0)
+
+
+def test_frontier_and_lowest_bin():
+    assert reward_along_route.frontier_bin([50, 30, 19, 1, 0, 0]) == 3  # 1 of 100 states: at the 1 % bar, counts
+    assert reward_along_route.frontier_bin([500, 300, 199, 1, 0]) == 2  # 1 of 1000 is a stray state, not the rule
+    assert reward_along_route.frontier_bin([0, 0]) is None
+    assert reward_along_route.lowest_bin([None, [2.0, 0.0], [1.0, 3.0], None]) == [2, 1]
+    assert reward_along_route.lowest_bin([3.0, None, 1.0]) == [2] and reward_along_route.lowest_bin([None]) == [None]
+
+
 def test_rank_correlation_per_head_over_the_bins_both_have():
     ratio = [-1.0, 0.0, None, 1.0, 2.0]
     g = [[0.0, 5.0], [1.0, 4.0], [9.0, 9.0], [2.0, 3.0], None]  # bin 2 has no ratio, bin 4 no g: 3 bins count

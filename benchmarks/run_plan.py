@@ -12,9 +12,12 @@ wall time and status.
 """
 from __future__ import annotations
 
+import ctypes
+import functools
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -28,9 +31,6 @@ CHECKPOINT = Path("checkpoints") / "latest.pt"  # a run's checkpoint, relative t
 
 
 def _stop_with(parent: int) -> None:
-    import ctypes
-    import signal
-
     # prctl(PR_SET_PDEATHSIG = 1, SIGTERM): the kernel sends it when the process that forked this one exits
     if ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0) != 0:
         raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
@@ -46,8 +46,6 @@ def stops_with_parent() -> dict:
     atomic, so what is lost is at most the steps since the last one."""
     if not sys.platform.startswith("linux"):
         return {}
-    import functools
-
     return {"preexec_fn": functools.partial(_stop_with, os.getpid())}
 
 

@@ -30,9 +30,9 @@ __all__ = ["write_json_atomic", "pending_runs", "run_workers", "append_manifest"
 CHECKPOINT = Path("checkpoints") / "latest.pt"  # a run's checkpoint, relative to its run directory
 
 
-def _stop_with(parent: int) -> None:
+def _stop_with(prctl, parent: int) -> None:
     # prctl(PR_SET_PDEATHSIG = 1, SIGTERM): the kernel sends it when the process that forked this one exits
-    if ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0) != 0:
+    if prctl(1, signal.SIGTERM, 0, 0, 0) != 0:
         raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
     if os.getppid() != parent:  # the parent died before the prctl took hold: nothing would signal this one
         os._exit(1)
@@ -46,7 +46,9 @@ def stops_with_parent() -> dict:
     atomic, so what is lost is at most the steps since the last one."""
     if not sys.platform.startswith("linux"):
         return {}
-    return {"preexec_fn": functools.partial(_stop_with, os.getpid())}
+    # looked up here, in the parent: between fork and exec the child only calls it (no dlopen, no lock to take)
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    return {"preexec_fn": functools.partial(_stop_with, prctl, os.getpid())}
 
 
 def write_json_atomic(path: Path, obj) -> None:

@@ -33,10 +33,10 @@ compares, per bin, the log ratio of the expert's share of states to the learner'
 training envs' rule (``fixed_horizon``), the states the discriminator was trained against, not the deterministic
 evaluation's — with what the position alone pays (``g_by_position``) and with the binned ``g`` on the expert's states:
 Spearman's rank correlation over the bins both sides visit, per head. High: the reward's shape along the route is
-where the learner has not been (it moves as the learner does); near 0 or negative: it is not. Over the bins both
-visit leaves out the stretch only the expert reaches, past the learner's frontier, where the ratio is highest;
-``occupancy.smoothed`` adds one state to every bin of both sides first and correlates over every bin the expert
-visits. ``learner_frontier_bin`` (the last bin with ≥ 1 % of the sampled learner's states) and
+where the learner has not been (it moves as the learner does); near 0 or negative: it is not. Correlating over the
+bins both visit leaves out the stretch only the expert reaches, past the learner's frontier, where the ratio is
+highest; ``occupancy.smoothed`` adds one state to every bin of both sides first and correlates over every bin the
+expert visits. ``learner_frontier_bin`` (the last bin with ≥ 1 % of the sampled learner's states) and
 ``g_by_position_lowest_bin`` (per head) say where the position part is lowest against how far the learner gets. ``learner_sampled``
 holds those sampled states' binned ``g``, their position split and on Ant-Push ``g_block_at_start``, as the other sides.
 

@@ -3,7 +3,9 @@ marks what is missing as partial."""
 import json
 import os
 import signal
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -550,9 +552,6 @@ def _alive(pid: int) -> bool:
 def test_a_runs_child_stops_when_the_process_that_started_it_is_killed(tmp_path, tied):
     """A worker killed outright (SIGKILL: no handler of its own runs) takes its training process with it when it
     started it with ``stops_with_parent()``; without, the child lives on (what the test would miss otherwise)."""
-    import subprocess
-    import time
-
     parent = tmp_path / "parent.py"
     parent.write_text(
         "import subprocess, sys, time\n"
@@ -574,6 +573,7 @@ def test_a_runs_child_stops_when_the_process_that_started_it_is_killed(tmp_path,
             time.sleep(0.05)
         assert _alive(child) is not tied
     finally:
+        proc.stdout.close()
         if _alive(child):
             os.kill(child, signal.SIGKILL)
 

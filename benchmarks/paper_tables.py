@@ -1274,13 +1274,14 @@ def main(argv=None) -> None:
                 | skills_to_continue(args.records, args.run_dir))
         # the plan's runs, and the finished runs of budgets since raised (no longer in the plan): stashed while a
         # longer run continues from them (keep), else their cached checkpoints dropped like any finished run's
-        planned = {run_key(r) for r in plan()}
+        runs = plan()
+        planned = {run_key(r) for r in runs}
         earlier = [json.loads(p.read_text()) for p in sorted(args.records.glob("*.json")) if p.stem not in planned]
-        stashed = stash_checkpoints(plan() + earlier, args.records, run_key, args.run_dir, args.run_cache,
+        stashed = stash_checkpoints(runs + earlier, args.records, run_key, args.run_dir, args.run_cache,
                                     keep=keep.__contains__)
-        pending = pending_runs(plan(), args.records, run_key)
+        pending = pending_runs(runs, args.records, run_key)
         carry_skill_snapshots(pending, args.run_dir, args.run_cache)
-        drop_skill_snapshots([r for r in plan() if r not in pending], args.run_cache)
+        drop_skill_snapshots([r for r in runs if r not in pending], args.run_cache)
         print(f"stashed {len(stashed)} run(s) to resume into {args.run_cache}: {', '.join(stashed) or '-'}")
         return
     if not args.report:

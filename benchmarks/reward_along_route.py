@@ -255,21 +255,20 @@ def main(argv=None) -> dict:
     res_sampled = learner_episodes(run, actor, args.episodes, seed=2000 + run["seed"], deterministic=False,
                                    **learner_env_params(run["source"], run.get("fixed_horizon", False)))
     sampled = side(torch.cat(res_sampled["key_traces"]), True)
-    ratio = occupancy_log_ratio(expert["count"], sampled["count"])
-    smoothed = occupancy_log_ratio(expert["count"], sampled["count"], pseudo_count=1.0)
+
+    def occupancy(pseudo_count: float) -> dict:
+        """The per-bin log ratio of the expert's share to the sampled learner's, and its rank correlations."""
+        ratio = occupancy_log_ratio(expert["count"], sampled["count"], pseudo_count)
+        return {"log_ratio": ratio, "vs_g_by_position": rank_correlation(ratio, expert["g_by_position"]),
+                "vs_expert_g": rank_correlation(ratio, expert["g"]), "bins": sum(r is not None for r in ratio)}
+
     out = {"command": command_line(), "commit": git_head(), "run": args.run, "frames_done": learner["frames"],
            "loaded_from": learner["loaded_from"], "num_options": actor.num_options, "bin_edges": edges.tolist(),
            "expert": expert,
            "learner": {**own, "episodes": args.episodes, "return_mean": float(res["returns"].mean()),
                        "last_state_progress": [round(float(v), 3) for v in final]},
            "learner_sampled": {**sampled, "episodes": args.episodes, "fixed_horizon": run.get("fixed_horizon", False)},
-           "occupancy": {"log_ratio": ratio, "vs_g_by_position": rank_correlation(ratio, expert["g_by_position"]),
-                         "vs_expert_g": rank_correlation(ratio, expert["g"]),
-                         "bins": sum(r is not None for r in ratio),
-                         "smoothed": {"pseudo_count": 1.0, "log_ratio": smoothed,
-                                      "vs_g_by_position": rank_correlation(smoothed, expert["g_by_position"]),
-                                      "vs_expert_g": rank_correlation(smoothed, expert["g"]),
-                                      "bins": sum(r is not None for r in smoothed)},
+           "occupancy": {**occupancy(0.0), "smoothed": {"pseudo_count": 1.0, **occupancy(1.0)},
                          "learner_frontier_bin": frontier_bin(sampled["count"]),
                          "g_by_position_lowest_bin": lowest_bin(expert["g_by_position"])},
            "spread": {side: {name: spread(part[name]) for name in ("g", "g_by_position", "g_by_rest")}
